@@ -1,0 +1,9 @@
+"""irl_bench: a Gymnasium benchmark suite for inverse reinforcement learning."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from irl_bench.mdp import MDPError, TabularMDP, make_mdp, paper_seeds
+
+__all__ = ["MDPError", "TabularMDP", "__version__", "make_mdp", "paper_seeds"]

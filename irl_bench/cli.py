@@ -1,0 +1,72 @@
+"""Command line: ``python -m irl_bench <command>`` or ``irl-bench <command>``.
+
+Each sub-command lives in ``irl_bench.commands.<name>`` and provides ``HELP``
+(one line), ``add_arguments(parser)`` and ``main(args) -> int``.  A user's
+mistake raises :class:`UsageError`, which prints one line and exits with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+#: sub-command name -> module; imported only when the command runs.
+COMMANDS: dict[str, str] = {
+    "list": "irl_bench.commands.list",
+    "demos": "irl_bench.commands.demos",
+    "run": "irl_bench.commands.run",
+    "sweep": "irl_bench.commands.sweep",
+    "leaderboard": "irl_bench.commands.leaderboard",
+}
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A mistake in the user's input; reported as one line with exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def _available_commands() -> dict[str, object]:
+    modules = {}
+    for name, module_name in COMMANDS.items():
+        try:
+            modules[name] = importlib.import_module(module_name)
+        except ModuleNotFoundError as error:
+            if error.name != module_name:
+                raise
+    return modules
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="irl-bench", description=__doc__.splitlines()[0])
+    from irl_bench import __version__
+
+    parser.add_argument("--version", action="version", version=f"irl-bench {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name, module in _available_commands().items():
+        command = sub.add_parser(name, help=module.HELP, description=module.HELP)  # type: ignore[attr-defined]
+        module.add_arguments(command)  # type: ignore[attr-defined]
+        command.set_defaults(_main=module.main)  # type: ignore[attr-defined]
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._main(args) or 0)
+    except UsageError as error:
+        sys.stderr.write(f"irl-bench {args.command}: error: {error}\n")
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        sys.stderr.write("irl-bench: interrupted\n")
+        return 130

@@ -1,0 +1,9 @@
+"""Array aliases used in signatures; shapes are documented where each is used."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
