@@ -256,7 +256,7 @@ def register_envs(suite: str = "grid16") -> list[str]:
         (
             _suite_id(f"{name}-seed{seed}", config),
             {"layout_seed": int(seed)},
-            f"paper layout seed {seed}: {config['suite']['description']}",
+            f"{name} paper layout, seed {seed} ({shape}, slip {config['grid']['slip']})",
         )
         for seed in config["paper"]["seeds"]
     ]
