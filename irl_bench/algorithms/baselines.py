@@ -1,0 +1,51 @@
+"""Reference estimators every run reports next to the IRL algorithms (SPEC §4).
+
+``random-theta`` is the floor (a reward direction drawn at random) and
+``true-theta`` the ceiling (the oracle's own parameters).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from irl_bench.algorithms.base import IRLAlgorithm, RewardEstimate
+from irl_bench.demos import Demonstrations
+from irl_bench.mdp import TabularMDP
+
+
+class RandomTheta(IRLAlgorithm):
+    """theta ~ N(0, I_d) from the trial's generator, ignoring the demonstrations."""
+
+    name = "random-theta"
+    description = "baseline: theta ~ N(0, I_d), ignores the demonstrations"
+
+    def fit(
+        self, mdp: TabularMDP, demos: Demonstrations, *, rng: np.random.Generator
+    ) -> RewardEstimate:
+        start = time.perf_counter()
+        theta = rng.standard_normal(mdp.features.shape[1])  # theta[d]
+        return RewardEstimate(
+            reward=mdp.features @ theta,  # r[s]
+            theta=theta,
+            fit_seconds=time.perf_counter() - start,
+        )
+
+
+class TrueTheta(IRLAlgorithm):
+    """The oracle: the MDP's true parameters (an upper bound for every estimator)."""
+
+    name = "true-theta"
+    description = "oracle: the true reward parameters theta_true"
+
+    def fit(
+        self, mdp: TabularMDP, demos: Demonstrations, *, rng: np.random.Generator
+    ) -> RewardEstimate:
+        start = time.perf_counter()
+        theta = np.array(mdp.theta_true, dtype=np.float64)  # theta[d], a writable copy
+        return RewardEstimate(
+            reward=mdp.features @ theta,  # r[s]
+            theta=theta,
+            fit_seconds=time.perf_counter() - start,
+        )
