@@ -1,28 +1,80 @@
 """Demonstration data sets: the data every IRL algorithm learns from.
 
-CONTRACT (fixed; other modules rely on these names and shapes). The owner of
-issue 3 completes validation, ``save`` and ``load``.
+A :class:`Demonstrations` value holds the trajectories of ``m`` experts, ``N`` data
+points and ``T`` steps (``states`` and intended ``actions``, both ``[m, N, T]``),
+the expert features ``eta`` that the algorithms are allowed to know, and the
+metadata needed to reproduce it.  It is validated at construction and on
+:meth:`Demonstrations.load`; nothing malformed is accepted or silently coerced.
+
+File format (``.npz``, written without pickles)::
+
+    states           int64 [m, N, T]
+    actions          int64 [m, N, T]
+    expert_features  float64 [S, p]
+    metadata         str [1], a JSON object with "format" = "irl_bench.demonstrations",
+                     "format_version", "env_id", "layout_seed", "experts", "policy",
+                     "data_seed", "n_actions"
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from irl_bench.type_aliases import FloatArray, IntArray
 
+if TYPE_CHECKING:
+    from irl_bench.mdp import TabularMDP
+
 FORMAT_VERSION = 1
+FORMAT_NAME = "irl_bench.demonstrations"
+POLICY_KINDS: tuple[str, ...] = ("myopic", "boltzmann", "optimal", "random")
+
+_ARRAY_KEYS = ("states", "actions", "expert_features")
+_FILE_KEYS = frozenset((*_ARRAY_KEYS, "metadata"))
+_METADATA_KEYS = frozenset(
+    ("format", "format_version", "env_id", "layout_seed", "experts", "policy", "data_seed",
+     "n_actions")
+)
 
 
 class DemonstrationError(ValueError):
     """A demonstration data set or file that is malformed or does not fit its MDP."""
 
 
+def _integer_array(name: str, value: Any) -> IntArray:
+    array = np.asarray(value)
+    if array.dtype == np.bool_ or not np.issubdtype(array.dtype, np.integer):
+        raise DemonstrationError(
+            f"{name} must hold integers (int64); got dtype {array.dtype}"
+        )
+    out = array.astype(np.int64, copy=True)
+    if not np.array_equal(out, array):  # only uint64 beyond 2**63 can fail this
+        raise DemonstrationError(f"{name} holds integers that do not fit int64")
+    return out
+
+
+def _optional_int(name: str, value: Any) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise DemonstrationError(f"{name} must be an integer or None; got {value!r}")
+    return int(value)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Demonstrations:
-    """Trajectories of ``m`` experts, ``N`` data points, ``T`` steps each."""
+    """Trajectories of ``m`` experts, ``N`` data points, ``T`` steps each.
+
+    Arrays are copied and made read-only at construction.
+    """
 
     states: IntArray
     """``[m, N, T]`` int64 state ``s_t`` of expert ``i`` in data point ``n``."""
@@ -39,6 +91,73 @@ class Demonstrations:
     """Policy kind of the experts: myopic, boltzmann, optimal or random."""
     data_seed: int | None = None
     format_version: int = FORMAT_VERSION
+    n_actions: int = 4
+    """Size of the action set; every entry of ``actions`` lies in ``[0, n_actions)``."""
+
+    def __post_init__(self) -> None:
+        if self.format_version != FORMAT_VERSION:
+            raise DemonstrationError(
+                f"unknown demonstration format version {self.format_version!r}; this "
+                f"irl_bench reads version {FORMAT_VERSION} (regenerate the data with "
+                "`irl-bench demos`)"
+            )
+        states = _integer_array("states", self.states)
+        actions = _integer_array("actions", self.actions)
+        if states.ndim != 3:
+            raise DemonstrationError(
+                f"states must have shape [m, N, T] (expert, data point, step); got {states.shape}"
+            )
+        if actions.shape != states.shape:
+            raise DemonstrationError(
+                f"actions must have the shape of states {states.shape}; got {actions.shape}"
+            )
+        if min(states.shape) < 1:
+            raise DemonstrationError(
+                f"demonstrations need at least one expert, data point and step; got {states.shape}"
+            )
+        features = np.asarray(self.expert_features)
+        if not np.issubdtype(features.dtype, np.floating):
+            raise DemonstrationError(
+                f"expert_features must hold floats; got dtype {features.dtype}"
+            )
+        if features.ndim != 2 or features.shape[0] < 1:
+            raise DemonstrationError(
+                f"expert_features must have shape [S, p]; got {features.shape}"
+            )
+        if not np.all(np.isfinite(features)):
+            raise DemonstrationError("expert_features contains non-finite values")
+        features = features.astype(np.float64, copy=True)
+        n_states = features.shape[0]
+        n_actions = _optional_int("n_actions", self.n_actions)
+        if n_actions is None or n_actions < 1:
+            raise DemonstrationError(f"n_actions must be a positive integer; got {n_actions!r}")
+        for name, array, bound in (("states", states, n_states), ("actions", actions, n_actions)):
+            bad = (array < 0) | (array >= bound)
+            if bad.any():
+                index = tuple(int(i) for i in np.argwhere(bad)[0])
+                raise DemonstrationError(
+                    f"{name} must lie in [0, {bound}); {name}{list(index)} = {array[index]}"
+                )
+        if not isinstance(self.env_id, str):
+            raise DemonstrationError(f"env_id must be a string; got {self.env_id!r}")
+        if self.policy not in POLICY_KINDS:
+            raise DemonstrationError(
+                f"unknown policy kind {self.policy!r}; expected one of {', '.join(POLICY_KINDS)}"
+            )
+        if not isinstance(self.experts, dict):
+            raise DemonstrationError(f"experts must be a dict; got {type(self.experts).__name__}")
+        try:
+            experts = json.loads(json.dumps(self.experts, allow_nan=False))
+        except (TypeError, ValueError) as error:
+            raise DemonstrationError(f"experts must be JSON-able: {error}") from None
+        for name, array in (("states", states), ("actions", actions),
+                            ("expert_features", features)):
+            array.flags.writeable = False
+            object.__setattr__(self, name, array)
+        object.__setattr__(self, "experts", experts)
+        object.__setattr__(self, "layout_seed", _optional_int("layout_seed", self.layout_seed))
+        object.__setattr__(self, "data_seed", _optional_int("data_seed", self.data_seed))
+        object.__setattr__(self, "n_actions", n_actions)
 
     @property
     def n_experts(self) -> int:
@@ -51,3 +170,196 @@ class Demonstrations:
     @property
     def horizon(self) -> int:
         return int(self.states.shape[2])
+
+    @property
+    def n_states(self) -> int:
+        return int(self.expert_features.shape[0])
+
+    def metadata(self) -> dict[str, Any]:
+        """The JSON-able metadata stored next to the arrays in a file."""
+        return {
+            "format": FORMAT_NAME,
+            "format_version": self.format_version,
+            "env_id": self.env_id,
+            "layout_seed": self.layout_seed,
+            "experts": self.experts,
+            "policy": self.policy,
+            "data_seed": self.data_seed,
+            "n_actions": self.n_actions,
+        }
+
+    def equals(self, other: Demonstrations) -> bool:
+        """Exact equality of every array and every metadata field."""
+        return (
+            isinstance(other, Demonstrations)
+            and all(
+                getattr(self, k).dtype == getattr(other, k).dtype
+                and np.array_equal(getattr(self, k), getattr(other, k))
+                for k in _ARRAY_KEYS
+            )
+            and self.metadata() == other.metadata()
+        )
+
+    def action_counts(self) -> IntArray:
+        """``[m, A]`` how often each expert took each action."""
+        flat = self.actions.reshape(self.n_experts, -1)
+        return np.stack([np.bincount(row, minlength=self.n_actions) for row in flat])
+
+    def state_counts(self) -> IntArray:
+        """``[m, S]`` how often each expert visited each state."""
+        flat = self.states.reshape(self.n_experts, -1)
+        return np.stack([np.bincount(row, minlength=self.n_states) for row in flat])
+
+    # ------------------------------------------------------------------ checks
+
+    def check_compatible(self, mdp: TabularMDP) -> None:
+        """Raise :class:`DemonstrationError` unless the data fits ``mdp``: same number of
+        states and actions, same layout, and every recorded step a possible transition."""
+        from irl_bench.mdp import MDPError, parse_layout_name
+
+        if mdp.n_states != self.n_states:
+            raise DemonstrationError(
+                f"demonstrations have S={self.n_states} states but {mdp.name} has "
+                f"{mdp.n_states}; generate data for this environment"
+            )
+        if mdp.n_actions != self.n_actions:
+            raise DemonstrationError(
+                f"demonstrations have {self.n_actions} actions but {mdp.name} has "
+                f"{mdp.n_actions}"
+            )
+        seed = self.layout_seed
+        if seed is None and self.env_id:
+            try:
+                seed = parse_layout_name(self.env_id)
+            except MDPError:
+                if self.env_id != mdp.name:
+                    raise DemonstrationError(
+                        f"demonstrations come from {self.env_id!r}, not {mdp.name!r}"
+                    ) from None
+        if seed is not None and mdp.layout_seed is not None and seed != mdp.layout_seed:
+            raise DemonstrationError(
+                f"demonstrations come from layout seed {seed} ({self.env_id or 'no id'}) but "
+                f"{mdp.name} has layout seed {mdp.layout_seed}; pass --env "
+                f"Grid16-seed{seed} or regenerate the data"
+            )
+        # P[s_t, a_t, s_{t+1}] of every recorded step
+        p = mdp.transition[self.states[..., :-1], self.actions[..., :-1], self.states[..., 1:]]
+        if np.any(p <= 0):
+            i, n, t = (int(x) for x in np.argwhere(p <= 0)[0])
+            raise DemonstrationError(
+                f"expert {i}, data point {n}, step {t}: the move "
+                f"{self.states[i, n, t]} -({self.actions[i, n, t]})-> {self.states[i, n, t + 1]} "
+                f"is impossible in {mdp.name}"
+            )
+
+    # ------------------------------------------------------------------ files
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the data set to ``path`` (``.npz``) atomically and return the path.
+
+        The file is written to a temporary file in the same directory and renamed
+        over ``path``, so an interrupted save never leaves a partial file there.
+        """
+        path = Path(path)
+        directory = path.parent if str(path.parent) else Path(".")
+        handle = tempfile.NamedTemporaryFile(
+            dir=directory, prefix=f".{path.name}.", suffix=".tmp", delete=False
+        )
+        try:
+            with handle:
+                np.savez_compressed(
+                    handle,
+                    states=self.states,
+                    actions=self.actions,
+                    expert_features=self.expert_features,
+                    metadata=np.array([json.dumps(self.metadata(), sort_keys=True)]),
+                )
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(handle.name, path)
+        except BaseException:
+            Path(handle.name).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Demonstrations:
+        """Read and validate a file written by :meth:`save`.
+
+        Raises :class:`DemonstrationError` naming the problem for a missing, truncated
+        or foreign file, missing or extra keys, wrong dtypes or shapes, values out of
+        range and unknown format versions.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise DemonstrationError(f"{path}: no such file")
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                if not isinstance(archive, np.lib.npyio.NpzFile):
+                    raise DemonstrationError(
+                        f"{path}: not a demonstrations file (a bare .npy array, not an .npz)"
+                    )
+                keys = set(archive.files)
+                missing = sorted(_FILE_KEYS - keys)
+                extra = sorted(keys - _FILE_KEYS)
+                if missing or extra:
+                    raise DemonstrationError(
+                        f"{path}: not an irl_bench demonstrations file "
+                        f"(missing keys {missing}, unexpected keys {extra})"
+                    )
+                arrays = {key: archive[key] for key in sorted(_FILE_KEYS)}
+        except DemonstrationError:
+            raise
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as error:
+            raise DemonstrationError(
+                f"{path}: not a readable .npz demonstrations file (truncated or foreign?): "
+                f"{type(error).__name__}: {error}"
+            ) from None
+        metadata = cls._parse_metadata(path, arrays.pop("metadata"))
+        try:
+            return cls(
+                states=arrays["states"],
+                actions=arrays["actions"],
+                expert_features=arrays["expert_features"],
+                env_id=metadata["env_id"],
+                layout_seed=metadata["layout_seed"],
+                experts=metadata["experts"],
+                policy=metadata["policy"],
+                data_seed=metadata["data_seed"],
+                format_version=metadata["format_version"],
+                n_actions=metadata["n_actions"],
+            )
+        except DemonstrationError as error:
+            raise DemonstrationError(f"{path}: {error}") from None
+
+    @staticmethod
+    def _parse_metadata(path: Path, raw: np.ndarray) -> dict[str, Any]:
+        if raw.dtype.kind != "U" or raw.shape != (1,):
+            raise DemonstrationError(
+                f"{path}: metadata must be one JSON string; got dtype {raw.dtype}, "
+                f"shape {raw.shape}"
+            )
+        try:
+            metadata = json.loads(str(raw[0]))
+        except json.JSONDecodeError as error:
+            raise DemonstrationError(f"{path}: metadata is not valid JSON: {error}") from None
+        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT_NAME:
+            raise DemonstrationError(
+                f"{path}: not an irl_bench demonstrations file (metadata format is not "
+                f"{FORMAT_NAME!r})"
+            )
+        version = metadata.get("format_version")
+        if version != FORMAT_VERSION:
+            raise DemonstrationError(
+                f"{path}: unknown demonstration format version {version!r}; this irl_bench "
+                f"reads version {FORMAT_VERSION} (regenerate the data with `irl-bench demos`)"
+            )
+        keys = set(metadata)
+        if keys != _METADATA_KEYS:
+            raise DemonstrationError(
+                f"{path}: metadata keys are wrong (missing {sorted(_METADATA_KEYS - keys)}, "
+                f"unexpected {sorted(keys - _METADATA_KEYS)})"
+            )
+        if not isinstance(metadata["env_id"], str) or not isinstance(metadata["policy"], str):
+            raise DemonstrationError(f"{path}: metadata env_id and policy must be strings")
+        return metadata
