@@ -74,7 +74,8 @@ class GridWorldEnv(gymnasium.Env[int, int]):
     ## Starting State
 
     Drawn from `mdp.initial` (uniform over all cells on Grid16) with the episode
-    seed given to `reset(seed=...)`.
+    seed given to `reset(seed=...)`. `reset(options={"state": s})` starts in state
+    `s` instead (for evaluation from given start states).
 
     ## Episode End
 
@@ -151,7 +152,15 @@ class GridWorldEnv(gymnasium.Env[int, int]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[int, dict[str, Any]]:
         super().reset(seed=seed)
-        self._state = int(self.np_random.choice(self.mdp.n_states, p=self.mdp.initial))
+        start = (options or {}).get("state")
+        if start is None:
+            self._state = int(self.np_random.choice(self.mdp.n_states, p=self.mdp.initial))
+        elif isinstance(start, (int, np.integer)) and 0 <= start < self.mdp.n_states:
+            self._state = int(start)
+        else:
+            raise ValueError(
+                f"options['state'] must be a state index in [0, {self.mdp.n_states}); got {start!r}"
+            )
         self._steps = 0
         self._last_action = None
         return self._state, self._info()
