@@ -104,10 +104,10 @@ class TabularMDP:
             s, a = np.unravel_index(int(row_error.argmax()), row_error.shape)
             raise MDPError(
                 f"transition rows must sum to 1; row (s={s}, a={a}) sums to "
-                f"{transition[s, a].sum()!r}"
+                f"{float(transition[s, a].sum())!r}"
             )
         if np.any(initial < 0) or abs(initial.sum() - 1.0) > _STOCHASTIC_ATOL:
-            raise MDPError(f"initial must be a distribution; it sums to {initial.sum()!r}")
+            raise MDPError(f"initial must be a distribution; it sums to {float(initial.sum())!r}")
         if not 0.0 <= self.gamma < 1.0:
             raise MDPError(f"gamma must lie in [0, 1); got {self.gamma}")
         if self.horizon < 1:
