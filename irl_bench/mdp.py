@@ -12,11 +12,16 @@ from __future__ import annotations
 import dataclasses
 import functools
 import re
-import tomllib
+import sys
 from importlib import resources
 from typing import Any
 
 import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, installed as the tomli dependency
+    import tomli as tomllib
 
 from irl_bench.type_aliases import FloatArray, IntArray
 
