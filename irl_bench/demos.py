@@ -37,6 +37,7 @@ FORMAT_VERSION = 1
 FORMAT_NAME = "irl_bench.demonstrations"
 POLICY_KINDS: tuple[str, ...] = ("myopic", "boltzmann", "optimal", "random")
 
+_ZIP_MAGIC = b"PK\x03\x04"
 _ARRAY_KEYS = ("states", "actions", "expert_features")
 _FILE_KEYS = frozenset((*_ARRAY_KEYS, "metadata"))
 _METADATA_KEYS = frozenset(
@@ -47,6 +48,12 @@ _METADATA_KEYS = frozenset(
 
 class DemonstrationError(ValueError):
     """A demonstration data set or file that is malformed or does not fit its MDP."""
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _integer_array(name: str, value: Any) -> IntArray:
@@ -276,6 +283,8 @@ class Demonstrations:
                 )
                 handle.flush()
                 os.fsync(handle.fileno())
+            # NamedTemporaryFile creates 0600; give the file the usual permissions.
+            os.chmod(handle.name, 0o666 & ~_umask())
             os.replace(handle.name, path)
         except BaseException:
             Path(handle.name).unlink(missing_ok=True)
@@ -294,11 +303,17 @@ class Demonstrations:
         if not path.is_file():
             raise DemonstrationError(f"{path}: no such file")
         try:
+            with path.open("rb") as handle:
+                magic = handle.read(4)
+        except OSError as error:
+            raise DemonstrationError(f"{path}: cannot read: {error.strerror or error}") from None
+        if magic != _ZIP_MAGIC:
+            raise DemonstrationError(
+                f"{path}: not an .npz demonstrations file (no zip header; "
+                f"{'empty file' if not magic else 'foreign or corrupted content'})"
+            )
+        try:
             with np.load(path, allow_pickle=False) as archive:
-                if not isinstance(archive, np.lib.npyio.NpzFile):
-                    raise DemonstrationError(
-                        f"{path}: not a demonstrations file (a bare .npy array, not an .npz)"
-                    )
                 keys = set(archive.files)
                 missing = sorted(_FILE_KEYS - keys)
                 extra = sorted(keys - _FILE_KEYS)

@@ -295,7 +295,7 @@ def sample_trajectories(
         a = sample_categorical(weights, uniforms[t, 1])
         actions[:, :, t] = a
         if t + 1 < horizon:
-            # the next draw reuses this step's first uniform slot of t + 1
+            # uniforms[t, 0] draws s_t (the start state at t = 0), uniforms[t, 1] draws a_t
             k = sample_categorical(sparse.probs[s, a], uniforms[t + 1, 0])
             s = sparse.successors[s, k]
     return Rollout(states, actions, betas)
@@ -401,6 +401,13 @@ class ExpertRecorder(gymnasium.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+def _recorded_env_id(env: gymnasium.Env, mdp: TabularMDP) -> str:
+    # Grid16 layouts get the per-seed id even through irl_bench/Grid16-v0(layout_seed=...).
+    if env.spec is None or env_id_of(mdp) != mdp.name:
+        return env_id_of(mdp)
+    return env.spec.id
+
+
 def record_demonstrations(
     env: gymnasium.Env,
     policy: str = "myopic",
@@ -458,7 +465,7 @@ def record_demonstrations(
         states=states,
         actions=actions,
         expert_features=eta,
-        env_id=env.spec.id if env.spec is not None else env_id_of(mdp),
+        env_id=_recorded_env_id(env, mdp),
         layout_seed=mdp.layout_seed,
         experts=config.to_dict(),
         policy=policy,

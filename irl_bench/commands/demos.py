@@ -1,0 +1,202 @@
+"""``irl-bench demos``: generate an expert demonstration data set, or summarise one.
+
+    irl-bench demos --env Grid16-seed140 --policy myopic --n 100 --out demos.npz [--plot figs/]
+    irl-bench demos --show demos.npz [--plot figs/]
+
+Every check runs before any work, and files are written atomically, so a mistake
+never leaves a half-written file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from irl_bench.cli import UsageError
+from irl_bench.demos import POLICY_KINDS, DemonstrationError, Demonstrations
+from irl_bench.mdp import ACTION_NAMES, MDPError, make_mdp
+
+HELP = "generate expert demonstrations (.npz) or summarise a demonstrations file"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--env", help="environment, e.g. Grid16-seed140 or "
+                        "irl_bench/Grid16-seed140-v0")
+    parser.add_argument("--policy", default="myopic", choices=POLICY_KINDS,
+                        help="expert policy kind (default: myopic, the paper's eq. 1)")
+    parser.add_argument("--n", type=int, default=100,
+                        help="data points; each holds one trajectory per expert (default: 100)")
+    parser.add_argument("--horizon", type=int, default=20, help="steps per trajectory (default: 20)")
+    parser.add_argument("--sigma2", type=float, default=0.1,
+                        help="variance of each expert's beta (default: 0.1)")
+    parser.add_argument("--omega", type=float, default=0.01,
+                        help="precision of the expertise RBFs; larger is narrower (default: 0.01)")
+    parser.add_argument("--mu0", type=float, default=0.0,
+                        help="intercept expert feature; -1 gives negative beta far from the "
+                        "experts' corners (default: 0)")
+    parser.add_argument("--seed", type=int, default=0, help="data seed (default: 0)")
+    parser.add_argument("--out", help="where to write the data set (.npz)")
+    parser.add_argument("--show", metavar="FILE", help="print a summary of a demonstrations file")
+    parser.add_argument("--plot", metavar="PREFIX_OR_DIR",
+                        help="also write PNGs of the experts' mean beta and the state visitation: "
+                        "into a directory (existing, or given with a trailing /) as "
+                        "expert_competence.png and state_visitation.png, otherwise as "
+                        "PREFIX_competence.png and PREFIX_visitation.png")
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def _writable_file(path: Path, what: str) -> None:
+    if path.is_dir():
+        raise UsageError(f"{what} {path} is a directory; give a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"cannot write {what} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise UsageError(f"cannot write {what} {path}: permission denied")
+
+
+def _plot_paths(target: str) -> tuple[Path, Path]:
+    path = Path(target)
+    if target.endswith(("/", os.sep)) or path.is_dir():
+        if not path.is_dir():
+            raise UsageError(f"--plot directory {path} does not exist; create it first")
+        pair = (path / "expert_competence.png", path / "state_visitation.png")
+    else:
+        pair = (Path(f"{target}_competence.png"), Path(f"{target}_visitation.png"))
+    for p in pair:
+        _writable_file(p, "plot")
+    return pair
+
+
+def _check_number(name: str, value: float, *, positive: bool = False,
+                  non_negative: bool = False) -> None:
+    if not math.isfinite(value):
+        raise UsageError(f"--{name} must be finite; got {value}")
+    if positive and value <= 0:
+        raise UsageError(f"--{name} must be positive (a variance); got {value}")
+    if non_negative and value < 0:
+        raise UsageError(f"--{name} must be non-negative (an RBF precision); got {value}")
+
+
+# --------------------------------------------------------------------------- summary
+
+
+def _grid_shape(demos: Demonstrations) -> tuple[int, int] | None:
+    if demos.layout_seed is not None or demos.env_id:
+        try:
+            mdp = make_mdp(demos.layout_seed if demos.layout_seed is not None else demos.env_id)
+        except MDPError:
+            mdp = None
+        if mdp is not None and mdp.n_states == demos.n_states:
+            return mdp.grid_shape
+    side = math.isqrt(demos.n_states)
+    return (side, side) if side * side == demos.n_states else None
+
+
+def summary(demos: Demonstrations, source: str = "") -> str:
+    """Human-readable description of a data set."""
+    lines = [f"demonstrations {source}".rstrip()]
+    m, n, t = demos.states.shape
+    lines.append(f"  shape        states/actions [m={m}, N={n}, T={t}] int64; "
+                 f"expert_features [S={demos.n_states}, p={demos.expert_features.shape[1]}]")
+    lines.append(f"  environment  {demos.env_id or '?'} (layout seed {demos.layout_seed})")
+    lines.append(f"  policy       {demos.policy}; data seed {demos.data_seed}; "
+                 f"format version {demos.format_version}")
+    cfg = demos.experts
+    if cfg:
+        lines.append(f"  experts      omega={cfg.get('omega')} mu0={cfg.get('mu0')} "
+                     f"centres={cfg.get('centres')}")
+        sigma2 = cfg.get("sigma2") or [None] * m
+        for i, alpha in enumerate(cfg.get("alpha", [])):
+            lines.append(f"    expert {i + 1}: alpha={alpha} sigma2={sigma2[i]}")
+    names = list(ACTION_NAMES) if demos.n_actions == len(ACTION_NAMES) else [
+        str(a) for a in range(demos.n_actions)]
+    counts = demos.action_counts()
+    total = counts.sum(axis=1, keepdims=True)
+    lines.append("  action frequencies (" + " / ".join(names) + ")")
+    for i in range(m):
+        freq = " ".join(f"{x:.3f}" for x in counts[i] / total[i])
+        lines.append(f"    expert {i + 1}: {freq}")
+    visits = demos.state_counts()
+    starts = np.unique(demos.states[:, :, 0]).size
+    lines.append(f"  states       {int((visits.sum(axis=0) > 0).sum())} of {demos.n_states} "
+                 f"visited; {starts} distinct start states")
+    return "\n".join(lines)
+
+
+def _plot(demos: Demonstrations, paths: tuple[Path, Path]) -> None:
+    from irl_bench import viz
+
+    grid = _grid_shape(demos)
+    if grid is None:
+        raise UsageError(f"cannot plot: S={demos.n_states} states are not a known grid")
+    alpha = np.asarray(demos.experts.get("alpha", []), dtype=np.float64)
+    written = []
+    if alpha.ndim == 2 and alpha.shape[1] == demos.expert_features.shape[1]:
+        written.append(viz.plot_expert_competence(
+            alpha @ demos.expert_features.T, grid, paths[0], centres=demos.experts.get("centres"),
+            title=f"Mean beta per expert (omega={demos.experts.get('omega')}, "
+                  f"mu0={demos.experts.get('mu0')})"))
+    written.append(viz.plot_state_visitation(demos, grid, paths[1]))
+    for path in written:
+        print(f"wrote {path}")
+
+
+# --------------------------------------------------------------------------- main
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.show is not None:
+        if args.env is not None or args.out is not None:
+            raise UsageError("--show reads a file; do not combine it with --env or --out")
+        paths = _plot_paths(args.plot) if args.plot else None
+        try:
+            demos = Demonstrations.load(args.show)
+        except DemonstrationError as error:
+            raise UsageError(str(error)) from None
+        print(summary(demos, args.show))
+        if paths is not None:
+            _plot(demos, paths)
+        return 0
+
+    if args.env is None or args.out is None:
+        raise UsageError("give --env and --out to generate data, or --show FILE to summarise")
+    try:
+        mdp = make_mdp(args.env)
+    except MDPError as error:
+        raise UsageError(str(error)) from None
+    if args.n < 1:
+        raise UsageError(f"--n must be at least 1; got {args.n}")
+    if args.horizon < 1:
+        raise UsageError(f"--horizon must be at least 1; got {args.horizon}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be non-negative; got {args.seed}")
+    _check_number("sigma2", args.sigma2, positive=True)
+    _check_number("omega", args.omega, non_negative=True)
+    _check_number("mu0", args.mu0)
+    out = Path(args.out)
+    _writable_file(out, "--out")
+    paths = _plot_paths(args.plot) if args.plot else None
+
+    from irl_bench.experts import generate_demonstrations
+
+    demos = generate_demonstrations(
+        mdp, args.policy, n=args.n, horizon=args.horizon, sigma2=args.sigma2, omega=args.omega,
+        mu0=args.mu0, rng=np.random.default_rng(args.seed), data_seed=args.seed,
+    )
+    try:
+        demos.save(out)
+    except OSError as error:
+        raise UsageError(f"cannot write --out {out}: {error.strerror or error}") from None
+    print(f"wrote {out}: {demos.n_experts} experts x {demos.n_demos} data points x "
+          f"{demos.horizon} steps, {demos.policy} policy, {demos.env_id}, seed {args.seed}")
+    if paths is not None:
+        _plot(demos, paths)
+    return 0
+
