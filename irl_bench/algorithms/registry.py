@@ -119,7 +119,7 @@ def _import_target(target: str) -> object:
 
 
 def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
-    """Valid-named plugin entry points not shadowed by another source (first one wins)."""
+    """Plugin entry points not shadowed by another source (the first of a name wins)."""
     found: dict[str, importlib.metadata.EntryPoint] = {}
     for entry in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         if entry.name in _registered or entry.name in BUILTINS or entry.name in found:
@@ -144,6 +144,12 @@ def _load_builtin(name: str) -> type[IRLAlgorithm]:
 
 def _load_entry_point(entry: importlib.metadata.EntryPoint) -> type[IRLAlgorithm]:
     package = entry.dist.name if entry.dist is not None else "an installed package"
+    try:
+        validate_name(entry.name)
+    except ValueError as error:
+        raise AlgorithmLoadError(
+            f"plugin entry point of {package}: {error}", target=entry.value, reason=str(error)
+        ) from None
     try:
         cls = entry.load()
     except Exception as error:
