@@ -198,7 +198,7 @@ class _MEIRL(IRLAlgorithm):
     ) -> tuple[FloatArray, dict[str, FloatArray]]:
         """Objective ``[J]`` and its gradient (blocks ``[J, *shape]``) of one data point per
         trial, exactly what the optimiser uses.  ``params`` blocks are ``[J, *shape]``."""
-        m, _, t, p = batch.expert_features.shape
+        _, m, _, p = batch.expert_features.shape
         layout = self.layout(m, p, batch.features.shape[-1])
         x = layout.pack(params)
         grad = np.zeros_like(x)
