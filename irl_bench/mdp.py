@@ -89,17 +89,17 @@ class TabularMDP:
             raise MDPError(f"transition must have shape [S, A, S]; got {transition.shape}")
         n_states = transition.shape[0]
         if features.ndim != 2 or features.shape[0] != n_states:
-            raise MDPError(
-                f"features must have shape [S={n_states}, d]; got {features.shape}"
-            )
+            raise MDPError(f"features must have shape [S={n_states}, d]; got {features.shape}")
         if theta.shape != (features.shape[1],):
-            raise MDPError(
-                f"theta_true must have shape [d={features.shape[1]}]; got {theta.shape}"
-            )
+            raise MDPError(f"theta_true must have shape [d={features.shape[1]}]; got {theta.shape}")
         if initial.shape != (n_states,):
             raise MDPError(f"initial must have shape [S={n_states}]; got {initial.shape}")
-        for label, array in (("transition", transition), ("features", features),
-                             ("theta_true", theta), ("initial", initial)):
+        for label, array in (
+            ("transition", transition),
+            ("features", features),
+            ("theta_true", theta),
+            ("initial", initial),
+        ):
             if not np.all(np.isfinite(array)):
                 raise MDPError(f"{label} contains non-finite values")
         if np.any(transition < 0):
@@ -120,8 +120,13 @@ class TabularMDP:
         if self.grid_shape is not None and self.grid_shape[0] * self.grid_shape[1] != n_states:
             raise MDPError(f"grid_shape {self.grid_shape} does not hold S={n_states} states")
         reward = features @ theta
-        for label, array in (("transition", transition), ("features", features),
-                             ("theta_true", theta), ("initial", initial), ("reward", reward)):
+        for label, array in (
+            ("transition", transition),
+            ("features", features),
+            ("theta_true", theta),
+            ("initial", initial),
+            ("reward", reward),
+        ):
             array.flags.writeable = False
             object.__setattr__(self, label, array)
         if self.rbf_centres is not None:
@@ -173,7 +178,7 @@ def sparsify(transition: FloatArray) -> SparseTransition:
         successors[s, : nxt.size] = nxt
     probs = np.take_along_axis(transition, successors[:, None, :].repeat(transition.shape[1], 1), 2)
     # Padding repeats state s; keep its mass only once.
-    counts = (reachable.sum(axis=1))
+    counts = reachable.sum(axis=1)
     pad = np.arange(width)[None, :] >= counts[:, None]
     probs = np.where(pad[:, None, :], 0.0, probs)
     successors.flags.writeable = False
@@ -210,13 +215,17 @@ def grid_transition(rows: int, cols: int, slip: float) -> FloatArray:
     executed = np.full((n_actions, n_actions), slip / n_actions) + (1.0 - slip) * np.eye(n_actions)
     transition = np.zeros((n_states, n_actions, n_states))
     for b in range(n_actions):
-        np.add.at(transition, (np.arange(n_states)[:, None], np.arange(n_actions)[None, :],
-                               move[:, b][:, None]), executed[None, :, b])
+        np.add.at(
+            transition,
+            (np.arange(n_states)[:, None], np.arange(n_actions)[None, :], move[:, b][:, None]),
+            executed[None, :, b],
+        )
     return transition
 
 
-def rbf_features(rows: int, cols: int, centres: IntArray, width: float, offset: float,
-                 intercept: float) -> FloatArray:
+def rbf_features(
+    rows: int, cols: int, centres: IntArray, width: float, offset: float, intercept: float
+) -> FloatArray:
     """``[S, k + 1]`` features: signed RBFs (``+, -, +, ...``) minus ``offset``, then
     the constant ``intercept`` (SPEC section 1)."""
     row, col = np.divmod(np.arange(rows * cols), cols)
@@ -251,8 +260,10 @@ def parse_layout_name(name: str) -> int:
     """Layout seed of ``Grid16-seed140``, ``irl_bench/Grid16-seed140-v0`` and so on."""
     match = _NAME.match(name.strip())
     config = suite_config()
-    if match is None or (match["ns"] not in (None, config["suite"]["namespace"])) or (
-        match["ver"] is not None and int(match["ver"]) != config["suite"]["version"]
+    if (
+        match is None
+        or (match["ns"] not in (None, config["suite"]["namespace"]))
+        or (match["ver"] is not None and int(match["ver"]) != config["suite"]["version"])
     ):
         raise MDPError(
             f"unknown environment {name!r}; expected 'Grid16-seed<int>' or "
@@ -270,8 +281,14 @@ def grid16(layout_seed: int) -> TabularMDP:
     config = suite_config()
     rows, cols = config["grid"]["rows"], config["grid"]["cols"]
     centres, theta = draw_layout(layout_seed, config)
-    features = rbf_features(rows, cols, centres, config["reward"]["rbf_width"],
-                            config["reward"]["rbf_offset"], config["reward"]["intercept"])
+    features = rbf_features(
+        rows,
+        cols,
+        centres,
+        config["reward"]["rbf_width"],
+        config["reward"]["rbf_offset"],
+        config["reward"]["intercept"],
+    )
     return TabularMDP(
         transition=grid_transition(rows, cols, config["grid"]["slip"]),
         features=features,

@@ -119,8 +119,9 @@ def finite_horizon_values(
     ``reward`` is ``[S]`` or batched like the policy.  Undiscounted, as the
     paper's evaluation.
     """
-    n_actions = (transition.probs if isinstance(transition, SparseTransition)
-                 else transition).shape[1]
+    n_actions = (
+        transition.probs if isinstance(transition, SparseTransition) else transition
+    ).shape[1]
     pi = as_stochastic(policy, n_actions)  # pi[..., s, a]
     reward = np.asarray(reward, dtype=np.float64)
     if isinstance(transition, SparseTransition):

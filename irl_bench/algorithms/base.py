@@ -40,7 +40,8 @@ class RewardEstimate:
     fit_seconds: float = 0.0
     """Wall time of the fit (amortised share when trials were fitted together)."""
     params: dict[str, Any] = dataclasses.field(default_factory=dict)
-    """Other fitted parameters, e.g. ``alpha [m, p]``, ``beta [m]``, ``sigma2 [m]``, ``phi [m, 2]``."""
+    """Other fitted parameters, e.g. ``alpha [m, p]``, ``beta [m]``, ``sigma2 [m]``,
+    ``phi [m, 2]``."""
 
     def __post_init__(self) -> None:
         reward = np.asarray(self.reward, dtype=np.float64)
