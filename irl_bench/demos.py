@@ -41,8 +41,16 @@ _ZIP_MAGIC = b"PK\x03\x04"
 _ARRAY_KEYS = ("states", "actions", "expert_features")
 _FILE_KEYS = frozenset((*_ARRAY_KEYS, "metadata"))
 _METADATA_KEYS = frozenset(
-    ("format", "format_version", "env_id", "layout_seed", "experts", "policy", "data_seed",
-     "n_actions")
+    (
+        "format",
+        "format_version",
+        "env_id",
+        "layout_seed",
+        "experts",
+        "policy",
+        "data_seed",
+        "n_actions",
+    )
 )
 
 
@@ -59,9 +67,7 @@ def _umask() -> int:
 def _integer_array(name: str, value: Any) -> IntArray:
     array = np.asarray(value)
     if array.dtype == np.bool_ or not np.issubdtype(array.dtype, np.integer):
-        raise DemonstrationError(
-            f"{name} must hold integers (int64); got dtype {array.dtype}"
-        )
+        raise DemonstrationError(f"{name} must hold integers (int64); got dtype {array.dtype}")
     out = array.astype(np.int64, copy=True)
     if not np.array_equal(out, array):  # only uint64 beyond 2**63 can fail this
         raise DemonstrationError(f"{name} holds integers that do not fit int64")
@@ -157,8 +163,11 @@ class Demonstrations:
             experts = json.loads(json.dumps(self.experts, allow_nan=False))
         except (TypeError, ValueError) as error:
             raise DemonstrationError(f"experts must be JSON-able: {error}") from None
-        for name, array in (("states", states), ("actions", actions),
-                            ("expert_features", features)):
+        for name, array in (
+            ("states", states),
+            ("actions", actions),
+            ("expert_features", features),
+        ):
             array.flags.writeable = False
             object.__setattr__(self, name, array)
         object.__setattr__(self, "experts", experts)
@@ -231,8 +240,7 @@ class Demonstrations:
             )
         if mdp.n_actions != self.n_actions:
             raise DemonstrationError(
-                f"demonstrations have {self.n_actions} actions but {mdp.name} has "
-                f"{mdp.n_actions}"
+                f"demonstrations have {self.n_actions} actions but {mdp.name} has {mdp.n_actions}"
             )
         seed = self.layout_seed
         if seed is None and self.env_id:

@@ -142,7 +142,9 @@ class ExpertConfig:
             raise ExpertError(f"expert features need a grid MDP; {mdp.name} has no grid_shape")
         row, col = mdp.coords(np.arange(mdp.n_states))
         centres = np.array(self.centres)
-        sq_dist = (row[:, None] - centres[None, :, 0]) ** 2 + (col[:, None] - centres[None, :, 1]) ** 2
+        sq_dist = (row[:, None] - centres[None, :, 0]) ** 2 + (
+            col[:, None] - centres[None, :, 1]
+        ) ** 2
         rbf = np.exp(-self.omega * sq_dist)  # eta[s, k]
         return np.concatenate([rbf, np.full((mdp.n_states, 1), self.mu0)], axis=1)
 
@@ -166,7 +168,9 @@ class ExpertConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ExpertError(f"unknown expert configuration keys {unknown}; known: {sorted(known)}")
+            raise ExpertError(
+                f"unknown expert configuration keys {unknown}; known: {sorted(known)}"
+            )
         kwargs = dict(data)
         for key in ("centres", "alpha"):
             if key in kwargs:
@@ -199,7 +203,9 @@ def clear_q_cache() -> None:
 
 def _check_policy(policy: str) -> None:
     if policy not in POLICY_KINDS:
-        raise ExpertError(f"unknown policy kind {policy!r}; expected one of {', '.join(POLICY_KINDS)}")
+        raise ExpertError(
+            f"unknown policy kind {policy!r}; expected one of {', '.join(POLICY_KINDS)}"
+        )
 
 
 def policy_scores(mdp: TabularMDP, policy: str, *, cache: bool = True) -> tuple[FloatArray, bool]:
@@ -352,8 +358,14 @@ def generate_demonstrations(
     score, uses_beta = policy_scores(mdp, policy)
     eta = config.expert_features(mdp)
     rollout = sample_trajectories(
-        mdp, score, uses_beta, config.alpha_array @ eta.T, config.sigma2_array, int(n),
-        int(horizon), rng=rng,
+        mdp,
+        score,
+        uses_beta,
+        config.alpha_array @ eta.T,
+        config.sigma2_array,
+        int(n),
+        int(horizon),
+        rng=rng,
     )
     return Demonstrations(
         states=rollout.states,

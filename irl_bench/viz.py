@@ -25,7 +25,9 @@ def _save(figure: Figure, path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     FigureCanvasAgg(figure)
     handle = tempfile.NamedTemporaryFile(
-        dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".png",
+        dir=path.parent if str(path.parent) else ".",
+        prefix=f".{path.name}.",
+        suffix=".png",
         delete=False,
     )
     try:
@@ -79,16 +81,30 @@ def plot_expert_competence(
         low, high = low - 0.5, high + 0.5
     image = None
     for i, ax in enumerate(axes):
-        image = ax.imshow(_grid(mean_beta[i], grid_shape), cmap="viridis", vmin=low, vmax=high,
-                          origin="upper", interpolation="nearest")
+        image = ax.imshow(
+            _grid(mean_beta[i], grid_shape),
+            cmap="viridis",
+            vmin=low,
+            vmax=high,
+            origin="upper",
+            interpolation="nearest",
+        )
         best = np.unravel_index(int(np.argmax(mean_beta[i])), grid_shape)
-        ax.plot(best[1], best[0], marker="*", color="white", markersize=11,
-                markeredgecolor="black", linestyle="none")
+        ax.plot(
+            best[1],
+            best[0],
+            marker="*",
+            color="white",
+            markersize=11,
+            markeredgecolor="black",
+            linestyle="none",
+        )
         if centres is not None:
             c = np.asarray(centres, dtype=np.float64)
             ax.plot(c[:, 1], c[:, 0], marker="+", color="red", linestyle="none", markersize=7)
-        ax.set_title(f"expert {i + 1}: max {mean_beta[i].max():.2f} at {tuple(map(int, best))}",
-                     fontsize=9)
+        ax.set_title(
+            f"expert {i + 1}: max {mean_beta[i].max():.2f} at {tuple(map(int, best))}", fontsize=9
+        )
     figure.colorbar(image, ax=axes, shrink=0.85, label="mean beta  alpha_i . eta(s)")
     figure.suptitle(title or "Expert competence: mean beta over the grid (row 0 at top)")
     return _save(figure, path)
@@ -106,13 +122,21 @@ def plot_state_visitation(
     panels = np.concatenate([counts, counts.sum(axis=0, keepdims=True)])
     figure, axes = _panels(panels.shape[0])
     for k, ax in enumerate(axes):
-        image = ax.imshow(_grid(panels[k], grid_shape), cmap="magma", origin="upper",
-                          interpolation="nearest", vmin=0)
+        image = ax.imshow(
+            _grid(panels[k], grid_shape),
+            cmap="magma",
+            origin="upper",
+            interpolation="nearest",
+            vmin=0,
+        )
         label = f"expert {k + 1}" if k < demos.n_experts else "all experts"
         ax.set_title(f"{label}: {int(panels[k].sum())} steps", fontsize=9)
         figure.colorbar(image, ax=ax, shrink=0.7, label="visits" if k == len(axes) - 1 else None)
-    figure.suptitle(title or (
-        f"State visitation: {demos.env_id or 'unknown env'}, {demos.policy}, "
-        f"N={demos.n_demos}, T={demos.horizon}"
-    ))
+    figure.suptitle(
+        title
+        or (
+            f"State visitation: {demos.env_id or 'unknown env'}, {demos.policy}, "
+            f"N={demos.n_demos}, T={demos.horizon}"
+        )
+    )
     return _save(figure, path)

@@ -16,8 +16,9 @@ from irl_bench.mdp import TabularMDP, make_mdp
 
 @pytest.fixture(scope="module")
 def demos() -> Demonstrations:
-    return generate_demonstrations(make_mdp(140), "boltzmann", n=30, horizon=7,
-                                   rng=np.random.default_rng(3), data_seed=3)
+    return generate_demonstrations(
+        make_mdp(140), "boltzmann", n=30, horizon=7, rng=np.random.default_rng(3), data_seed=3
+    )
 
 
 def file_contents(demos: Demonstrations) -> dict[str, Any]:
@@ -55,13 +56,20 @@ def test_construction_copies_its_inputs() -> None:
     d = Demonstrations(states=states, actions=states.copy(), expert_features=np.zeros((4, 2)))
     states[0, 0, 0] = 3
     assert d.states[0, 0, 0] == 0
-    assert d.equals(Demonstrations(states=np.zeros((1, 2, 3), dtype=np.int32),
-                                   actions=np.zeros((1, 2, 3), dtype=np.int64),
-                                   expert_features=np.zeros((4, 2))))
+    assert d.equals(
+        Demonstrations(
+            states=np.zeros((1, 2, 3), dtype=np.int32),
+            actions=np.zeros((1, 2, 3), dtype=np.int64),
+            expert_features=np.zeros((4, 2)),
+        )
+    )
 
 
-GOOD = {"states": np.zeros((2, 3, 4), dtype=np.int64), "actions": np.ones((2, 3, 4), dtype=np.int64),
-        "expert_features": np.zeros((10, 5))}
+GOOD = {
+    "states": np.zeros((2, 3, 4), dtype=np.int64),
+    "actions": np.ones((2, 3, 4), dtype=np.int64),
+    "expert_features": np.zeros((10, 5)),
+}
 
 
 @pytest.mark.parametrize(
@@ -74,10 +82,18 @@ GOOD = {"states": np.zeros((2, 3, 4), dtype=np.int64), "actions": np.ones((2, 3,
         ({"states": np.full((2, 3, 4), 10)}, r"states must lie in \[0, 10\)"),
         ({"states": np.full((2, 3, 4), -1)}, r"states must lie in \[0, 10\)"),
         ({"actions": np.full((2, 3, 4), 4)}, r"actions must lie in \[0, 4\)"),
-        ({"states": np.zeros((0, 3, 4), dtype=np.int64),
-          "actions": np.zeros((0, 3, 4), dtype=np.int64)}, "at least one expert"),
+        (
+            {
+                "states": np.zeros((0, 3, 4), dtype=np.int64),
+                "actions": np.zeros((0, 3, 4), dtype=np.int64),
+            },
+            "at least one expert",
+        ),
         ({"expert_features": np.zeros(10)}, "expert_features must have shape"),
-        ({"expert_features": np.zeros((10, 5), dtype=np.int64)}, "expert_features must hold floats"),
+        (
+            {"expert_features": np.zeros((10, 5), dtype=np.int64)},
+            "expert_features must hold floats",
+        ),
         ({"expert_features": np.full((10, 5), np.nan)}, "non-finite"),
         ({"policy": "greedy"}, "unknown policy kind"),
         ({"format_version": 99}, "unknown demonstration format version"),
@@ -98,15 +114,23 @@ def test_check_compatible(demos: Demonstrations) -> None:
     demos.check_compatible(make_mdp(140))
     with pytest.raises(DemonstrationError, match="layout seed 140"):
         demos.check_compatible(make_mdp(20))
-    tiny = TabularMDP(transition=np.ones((1, 4, 1)), features=np.zeros((1, 1)),
-                      theta_true=np.zeros(1), initial=np.ones(1))
+    tiny = TabularMDP(
+        transition=np.ones((1, 4, 1)),
+        features=np.zeros((1, 1)),
+        theta_true=np.zeros(1),
+        initial=np.ones(1),
+    )
     with pytest.raises(DemonstrationError, match="S=256 states"):
         demos.check_compatible(tiny)
 
 
 def test_check_compatible_uses_env_id_without_layout_seed(demos: Demonstrations) -> None:
-    anonymous = Demonstrations(states=demos.states, actions=demos.actions,
-                               expert_features=demos.expert_features, env_id=demos.env_id)
+    anonymous = Demonstrations(
+        states=demos.states,
+        actions=demos.actions,
+        expert_features=demos.expert_features,
+        env_id=demos.env_id,
+    )
     anonymous.check_compatible(make_mdp(140))
     with pytest.raises(DemonstrationError, match="layout seed 140"):
         anonymous.check_compatible(make_mdp(40))
@@ -115,8 +139,9 @@ def test_check_compatible_uses_env_id_without_layout_seed(demos: Demonstrations)
 def test_check_compatible_catches_impossible_moves(demos: Demonstrations) -> None:
     states = demos.states.copy()
     states[0, 0, 1] = (states[0, 0, 0] + 128) % 256  # eight rows away: no single move
-    teleported = Demonstrations(states=states, actions=demos.actions,
-                                expert_features=demos.expert_features, layout_seed=140)
+    teleported = Demonstrations(
+        states=states, actions=demos.actions, expert_features=demos.expert_features, layout_seed=140
+    )
     with pytest.raises(DemonstrationError, match="expert 0, data point 0, step 0"):
         teleported.check_compatible(make_mdp(140))
 
@@ -134,19 +159,26 @@ def test_save_load_round_trips_exactly(demos: Demonstrations, tmp_path: Path) ->
         np.testing.assert_array_equal(getattr(again, key), getattr(demos, key))
     assert again.metadata() == demos.metadata()
     assert (again.env_id, again.layout_seed, again.policy, again.data_seed) == (
-        "irl_bench/Grid16-seed140-v0", 140, "boltzmann", 3)
+        "irl_bench/Grid16-seed140-v0",
+        140,
+        "boltzmann",
+        3,
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]  # no temporary left
     # saving again replaces the file in place
     demos.save(path)
     assert Demonstrations.load(path).equals(demos)
 
 
-def test_interrupted_save_keeps_the_old_file(demos: Demonstrations, tmp_path: Path,
-                                             monkeypatch: pytest.MonkeyPatch) -> None:
+def test_interrupted_save_keeps_the_old_file(
+    demos: Demonstrations, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     path = tmp_path / "d.npz"
-    old = Demonstrations(states=np.zeros((1, 1, 1), dtype=np.int64),
-                         actions=np.zeros((1, 1, 1), dtype=np.int64),
-                         expert_features=np.zeros((256, 5)))
+    old = Demonstrations(
+        states=np.zeros((1, 1, 1), dtype=np.int64),
+        actions=np.zeros((1, 1, 1), dtype=np.int64),
+        expert_features=np.zeros((256, 5)),
+    )
     old.save(path)
 
     def write_half_then_fail(handle: Any, **arrays: Any) -> None:
@@ -225,34 +257,60 @@ MALFORMED = {
     "missing metadata": (lambda d: _mutate(d, "metadata", None), "missing keys \\['metadata'\\]"),
     "extra key": (lambda d: {**file_contents(d), "betas": np.zeros(3)}, "unexpected keys"),
     "states 2-D": (lambda d: _mutate(d, "states", d.states[0]), "states must have shape"),
-    "actions shape": (lambda d: _mutate(d, "actions", d.actions[:, :-1]),
-                      "actions must have the shape"),
-    "features 1-D": (lambda d: _mutate(d, "expert_features", d.expert_features[:, 0]),
-                     "expert_features must have shape"),
+    "actions shape": (
+        lambda d: _mutate(d, "actions", d.actions[:, :-1]),
+        "actions must have the shape",
+    ),
+    "features 1-D": (
+        lambda d: _mutate(d, "expert_features", d.expert_features[:, 0]),
+        "expert_features must have shape",
+    ),
     "state out of range": (lambda d: _mutate(d, "states", d.states + 256), "states must lie in"),
     "negative action": (lambda d: _mutate(d, "actions", d.actions - 4), "actions must lie in"),
-    "float states": (lambda d: _mutate(d, "states", d.states.astype(np.float64)),
-                     "states must hold integers"),
-    "string actions": (lambda d: _mutate(d, "actions", d.actions.astype(str)),
-                       "actions must hold integers"),
-    "int features": (lambda d: _mutate(d, "expert_features", np.zeros((256, 5), dtype=int)),
-                     "expert_features must hold floats"),
-    "future version": (lambda d: _mutate(d, "metadata", _metadata(d, format_version=2)),
-                       "unknown demonstration format version 2"),
-    "no version": (lambda d: _mutate(d, "metadata", _metadata(d, format_version="DROP")),
-                   "unknown demonstration format version None"),
-    "foreign format": (lambda d: _mutate(d, "metadata", _metadata(d, format="other.tool")),
-                       "metadata format is not"),
-    "metadata not JSON": (lambda d: _mutate(d, "metadata", np.array(["{oops"])),
-                          "metadata is not valid JSON"),
-    "metadata numbers": (lambda d: _mutate(d, "metadata", np.zeros(1)),
-                         "metadata must be one JSON string"),
-    "metadata key missing": (lambda d: _mutate(d, "metadata", _metadata(d, policy="DROP")),
-                             "metadata keys are wrong"),
-    "unknown policy": (lambda d: _mutate(d, "metadata", _metadata(d, policy="greedy")),
-                       "unknown policy kind"),
-    "bad seed": (lambda d: _mutate(d, "metadata", _metadata(d, data_seed=1.5)),
-                 "data_seed must be an integer"),
+    "float states": (
+        lambda d: _mutate(d, "states", d.states.astype(np.float64)),
+        "states must hold integers",
+    ),
+    "string actions": (
+        lambda d: _mutate(d, "actions", d.actions.astype(str)),
+        "actions must hold integers",
+    ),
+    "int features": (
+        lambda d: _mutate(d, "expert_features", np.zeros((256, 5), dtype=int)),
+        "expert_features must hold floats",
+    ),
+    "future version": (
+        lambda d: _mutate(d, "metadata", _metadata(d, format_version=2)),
+        "unknown demonstration format version 2",
+    ),
+    "no version": (
+        lambda d: _mutate(d, "metadata", _metadata(d, format_version="DROP")),
+        "unknown demonstration format version None",
+    ),
+    "foreign format": (
+        lambda d: _mutate(d, "metadata", _metadata(d, format="other.tool")),
+        "metadata format is not",
+    ),
+    "metadata not JSON": (
+        lambda d: _mutate(d, "metadata", np.array(["{oops"])),
+        "metadata is not valid JSON",
+    ),
+    "metadata numbers": (
+        lambda d: _mutate(d, "metadata", np.zeros(1)),
+        "metadata must be one JSON string",
+    ),
+    "metadata key missing": (
+        lambda d: _mutate(d, "metadata", _metadata(d, policy="DROP")),
+        "metadata keys are wrong",
+    ),
+    "unknown policy": (
+        lambda d: _mutate(d, "metadata", _metadata(d, policy="greedy")),
+        "unknown policy kind",
+    ),
+    "bad seed": (
+        lambda d: _mutate(d, "metadata", _metadata(d, data_seed=1.5)),
+        "data_seed must be an integer",
+    ),
 }
 
 

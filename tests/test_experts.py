@@ -16,7 +16,6 @@ from irl_bench.experts import (
     ExpertConfig,
     ExpertError,
     action_probabilities,
-    action_weights,
     generate_demonstrations,
     optimal_q,
     policy_scores,
@@ -45,8 +44,13 @@ def started_at(mdp: TabularMDP, state: int) -> TabularMDP:
     initial = np.zeros(mdp.n_states)
     initial[state] = 1.0
     return TabularMDP(
-        transition=mdp.transition, features=mdp.features, theta_true=mdp.theta_true,
-        initial=initial, gamma=mdp.gamma, grid_shape=mdp.grid_shape, name=mdp.name,
+        transition=mdp.transition,
+        features=mdp.features,
+        theta_true=mdp.theta_true,
+        initial=initial,
+        gamma=mdp.gamma,
+        grid_shape=mdp.grid_shape,
+        name=mdp.name,
         layout_seed=mdp.layout_seed,
     )
 
@@ -104,8 +108,11 @@ def test_config_rejects_bad_values(kwargs: dict, message: str) -> None:
 
 def test_config_round_trips_through_json() -> None:
     config = ExpertConfig(
-        centres=((0, 0), (15, 15)), alpha=((1, 0, 0.5), (0, 3, -1)), sigma2=(0.01, 5.0),
-        omega=0.5, mu0=-1.0,
+        centres=((0, 0), (15, 15)),
+        alpha=((1, 0, 0.5), (0, 3, -1)),
+        sigma2=(0.01, 5.0),
+        omega=0.5,
+        mu0=-1.0,
     )
     again = ExpertConfig.from_dict(json.loads(json.dumps(config.to_dict())))
     assert again == config
@@ -150,13 +157,16 @@ def test_fixed_state_fixed_beta_action_frequencies(rng: np.random.Generator, bet
     assert chi_square_p(counts, action_probabilities(score[0], np.array(beta))) > P_MIN
 
 
-def test_fixed_grid_state_boltzmann_frequencies(grid140: TabularMDP, rng: np.random.Generator) -> None:
+def test_fixed_grid_state_boltzmann_frequencies(
+    grid140: TabularMDP, rng: np.random.Generator
+) -> None:
     state = 16 * 7 + 9
     mdp = started_at(grid140, state)
     score, uses_beta = policy_scores(mdp, "boltzmann")
     assert uses_beta
-    rollout = sample_trajectories(mdp, score, True, np.full((1, mdp.n_states), 0.8),
-                                  np.array([1e-300]), 20000, 1, rng=rng)
+    rollout = sample_trajectories(
+        mdp, score, True, np.full((1, mdp.n_states), 0.8), np.array([1e-300]), 20000, 1, rng=rng
+    )
     assert np.all(rollout.states == state)
     counts = np.bincount(rollout.actions.ravel(), minlength=4)
     assert chi_square_p(counts, action_probabilities(score[state], np.array(0.8))) > P_MIN
@@ -167,8 +177,9 @@ def test_random_beta_action_frequencies_integrate_over_beta(rng: np.random.Gener
     mdp = one_state_mdp()
     score = np.array([[0.3, -1.2, 2.0, 0.5]])
     mean, var = 0.4, 1.5
-    rollout = sample_trajectories(mdp, score, True, np.array([[mean]]), np.array([var]), 5000, 4,
-                                  rng=rng)
+    rollout = sample_trajectories(
+        mdp, score, True, np.array([[mean]]), np.array([var]), 5000, 4, rng=rng
+    )
     nodes, weights = np.polynomial.hermite_e.hermegauss(60)
     pi = (weights[:, None] * action_probabilities(score[0], mean + np.sqrt(var) * nodes)).sum(0)
     pi /= weights.sum()
@@ -178,8 +189,9 @@ def test_random_beta_action_frequencies_integrate_over_beta(rng: np.random.Gener
     assert chi_square_p(counts, action_probabilities(score[0], np.array(mean))) < P_MIN
 
 
-def test_betas_have_configured_mean_and_variance(grid140: TabularMDP,
-                                                 rng: np.random.Generator) -> None:
+def test_betas_have_configured_mean_and_variance(
+    grid140: TabularMDP, rng: np.random.Generator
+) -> None:
     config = ExpertConfig(sigma2=(0.01, 0.1, 1.0, 5.0), mu0=-1.0)
     score, _ = policy_scores(grid140, "myopic")
     mu = config.mean_beta(grid140)
@@ -227,8 +239,9 @@ def test_moves_follow_the_slip_dynamics(grid140: TabularMDP) -> None:
 
 
 def test_start_states_are_uniform(grid140: TabularMDP) -> None:
-    demos = generate_demonstrations(grid140, "myopic", n=2500, horizon=1,
-                                    rng=np.random.default_rng(7))
+    demos = generate_demonstrations(
+        grid140, "myopic", n=2500, horizon=1, rng=np.random.default_rng(7)
+    )
     counts = np.bincount(demos.states[:, :, 0].ravel(), minlength=256)
     assert chi_square_p(counts, np.full(256, 1 / 256)) > P_MIN
 
@@ -264,17 +277,20 @@ def test_q_star_cache_matches_value_iteration(grid140: TabularMDP) -> None:
 
 
 def test_negative_and_huge_beta_stay_finite(grid140: TabularMDP) -> None:
-    experts = ExpertConfig(alpha=((1e4, 0, 0, 0, 1e4), (0, 0, 0, 0, 1e4)), sigma2=(1.0, 1e-12),
-                           mu0=-1.0)
+    experts = ExpertConfig(
+        alpha=((1e4, 0, 0, 0, 1e4), (0, 0, 0, 0, 1e4)), sigma2=(1.0, 1e-12), mu0=-1.0
+    )
     with np.errstate(over="raise", invalid="raise", divide="raise"):
-        demos = generate_demonstrations(grid140, "boltzmann", n=50, experts=experts,
-                                        rng=np.random.default_rng(11))
+        demos = generate_demonstrations(
+            grid140, "boltzmann", n=50, experts=experts, rng=np.random.default_rng(11)
+        )
     q = optimal_q(grid140)
     # expert 2 has beta = -1e4 everywhere: it seeks the worst action, at the rate exp(beta Q)
     states = demos.states[1].ravel()
     worst = q.argmin(axis=1)[states]
-    p_worst = action_probabilities(q[states], np.full(states.size, -1e4))[np.arange(states.size),
-                                                                          worst]
+    p_worst = action_probabilities(q[states], np.full(states.size, -1e4))[
+        np.arange(states.size), worst
+    ]
     chose = (demos.actions[1].ravel() == worst).sum()
     assert p_worst.mean() > 0.5
     assert abs(chose - p_worst.sum()) < 4 * np.sqrt((p_worst * (1 - p_worst)).sum())
@@ -290,8 +306,17 @@ def test_same_seed_same_data(grid140: TabularMDP) -> None:
 
 
 def test_generator_metadata(grid140: TabularMDP) -> None:
-    demos = generate_demonstrations(grid140, "boltzmann", n=3, horizon=4, sigma2=1.0, omega=0.5,
-                                    mu0=-1.0, rng=np.random.default_rng(0), data_seed=0)
+    demos = generate_demonstrations(
+        grid140,
+        "boltzmann",
+        n=3,
+        horizon=4,
+        sigma2=1.0,
+        omega=0.5,
+        mu0=-1.0,
+        rng=np.random.default_rng(0),
+        data_seed=0,
+    )
     assert demos.env_id == "irl_bench/Grid16-seed140-v0"
     assert demos.layout_seed == 140 and demos.data_seed == 0 and demos.policy == "boltzmann"
     assert ExpertConfig.from_dict(demos.experts) == ExpertConfig(sigma2=1.0, omega=0.5, mu0=-1.0)
@@ -350,8 +375,10 @@ def two_sample_p(a, b) -> float:
 @pytest.fixture(scope="module")
 def recorded() -> dict[str, object]:
     env = gymnasium.make("irl_bench/Grid16-seed140-v0")
-    out = {p: record_demonstrations(env, p, n=300, rng=np.random.default_rng(21), seed=22)
-           for p in ("myopic", "boltzmann")}
+    out = {
+        p: record_demonstrations(env, p, n=300, rng=np.random.default_rng(21), seed=22)
+        for p in ("myopic", "boltzmann")
+    }
     env.close()
     return out
 
@@ -371,8 +398,9 @@ def test_two_sample_test_has_power(grid140: TabularMDP, recorded: dict) -> None:
     assert two_sample_p(recorded["myopic"], other) < 1e-6
 
 
-def test_wrapper_records_possible_steps_and_uniform_starts(grid140: TabularMDP,
-                                                           recorded: dict) -> None:
+def test_wrapper_records_possible_steps_and_uniform_starts(
+    grid140: TabularMDP, recorded: dict
+) -> None:
     demos = recorded["myopic"]
     p = grid140.transition[demos.states[..., :-1], demos.actions[..., :-1], demos.states[..., 1:]]
     assert np.all(p > 0)

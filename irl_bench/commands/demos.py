@@ -24,28 +24,51 @@ HELP = "generate expert demonstrations (.npz) or summarise a demonstrations file
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--env", help="environment, e.g. Grid16-seed140 or "
-                        "irl_bench/Grid16-seed140-v0")
-    parser.add_argument("--policy", default="myopic", choices=POLICY_KINDS,
-                        help="expert policy kind (default: myopic, the paper's eq. 1)")
-    parser.add_argument("--n", type=int, default=100,
-                        help="data points; each holds one trajectory per expert (default: 100)")
-    parser.add_argument("--horizon", type=int, default=20, help="steps per trajectory (default: 20)")
-    parser.add_argument("--sigma2", type=float, default=0.1,
-                        help="variance of each expert's beta (default: 0.1)")
-    parser.add_argument("--omega", type=float, default=0.01,
-                        help="precision of the expertise RBFs; larger is narrower (default: 0.01)")
-    parser.add_argument("--mu0", type=float, default=0.0,
-                        help="intercept expert feature; -1 gives negative beta far from the "
-                        "experts' corners (default: 0)")
+    parser.add_argument(
+        "--env", help="environment, e.g. Grid16-seed140 or irl_bench/Grid16-seed140-v0"
+    )
+    parser.add_argument(
+        "--policy",
+        default="myopic",
+        choices=POLICY_KINDS,
+        help="expert policy kind (default: myopic, the paper's eq. 1)",
+    )
+    parser.add_argument(
+        "--n",
+        type=int,
+        default=100,
+        help="data points; each holds one trajectory per expert (default: 100)",
+    )
+    parser.add_argument(
+        "--horizon", type=int, default=20, help="steps per trajectory (default: 20)"
+    )
+    parser.add_argument(
+        "--sigma2", type=float, default=0.1, help="variance of each expert's beta (default: 0.1)"
+    )
+    parser.add_argument(
+        "--omega",
+        type=float,
+        default=0.01,
+        help="precision of the expertise RBFs; larger is narrower (default: 0.01)",
+    )
+    parser.add_argument(
+        "--mu0",
+        type=float,
+        default=0.0,
+        help="intercept expert feature; -1 gives negative beta far from the "
+        "experts' corners (default: 0)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="data seed (default: 0)")
     parser.add_argument("--out", help="where to write the data set (.npz)")
     parser.add_argument("--show", metavar="FILE", help="print a summary of a demonstrations file")
-    parser.add_argument("--plot", metavar="PREFIX_OR_DIR",
-                        help="also write PNGs of the experts' mean beta and the state visitation: "
-                        "into a directory (existing, or given with a trailing /) as "
-                        "expert_competence.png and state_visitation.png, otherwise as "
-                        "PREFIX_competence.png and PREFIX_visitation.png")
+    parser.add_argument(
+        "--plot",
+        metavar="PREFIX_OR_DIR",
+        help="also write PNGs of the experts' mean beta and the state visitation: "
+        "into a directory (existing, or given with a trailing /) as "
+        "expert_competence.png and state_visitation.png, otherwise as "
+        "PREFIX_competence.png and PREFIX_visitation.png",
+    )
 
 
 # --------------------------------------------------------------------------- checks
@@ -74,8 +97,9 @@ def _plot_paths(target: str) -> tuple[Path, Path]:
     return pair
 
 
-def _check_number(name: str, value: float, *, positive: bool = False,
-                  non_negative: bool = False) -> None:
+def _check_number(
+    name: str, value: float, *, positive: bool = False, non_negative: bool = False
+) -> None:
     if not math.isfinite(value):
         raise UsageError(f"--{name} must be finite; got {value}")
     if positive and value <= 0:
@@ -103,20 +127,29 @@ def summary(demos: Demonstrations, source: str = "") -> str:
     """Human-readable description of a data set."""
     lines = [f"demonstrations {source}".rstrip()]
     m, n, t = demos.states.shape
-    lines.append(f"  shape        states/actions [m={m}, N={n}, T={t}] int64; "
-                 f"expert_features [S={demos.n_states}, p={demos.expert_features.shape[1]}]")
+    lines.append(
+        f"  shape        states/actions [m={m}, N={n}, T={t}] int64; "
+        f"expert_features [S={demos.n_states}, p={demos.expert_features.shape[1]}]"
+    )
     lines.append(f"  environment  {demos.env_id or '?'} (layout seed {demos.layout_seed})")
-    lines.append(f"  policy       {demos.policy}; data seed {demos.data_seed}; "
-                 f"format version {demos.format_version}")
+    lines.append(
+        f"  policy       {demos.policy}; data seed {demos.data_seed}; "
+        f"format version {demos.format_version}"
+    )
     cfg = demos.experts
     if cfg:
-        lines.append(f"  experts      omega={cfg.get('omega')} mu0={cfg.get('mu0')} "
-                     f"centres={cfg.get('centres')}")
+        lines.append(
+            f"  experts      omega={cfg.get('omega')} mu0={cfg.get('mu0')} "
+            f"centres={cfg.get('centres')}"
+        )
         sigma2 = cfg.get("sigma2") or [None] * m
         for i, alpha in enumerate(cfg.get("alpha", [])):
             lines.append(f"    expert {i + 1}: alpha={alpha} sigma2={sigma2[i]}")
-    names = list(ACTION_NAMES) if demos.n_actions == len(ACTION_NAMES) else [
-        str(a) for a in range(demos.n_actions)]
+    names = (
+        list(ACTION_NAMES)
+        if demos.n_actions == len(ACTION_NAMES)
+        else [str(a) for a in range(demos.n_actions)]
+    )
     counts = demos.action_counts()
     total = counts.sum(axis=1, keepdims=True)
     lines.append("  action frequencies (" + " / ".join(names) + ")")
@@ -125,8 +158,10 @@ def summary(demos: Demonstrations, source: str = "") -> str:
         lines.append(f"    expert {i + 1}: {freq}")
     visits = demos.state_counts()
     starts = np.unique(demos.states[:, :, 0]).size
-    lines.append(f"  states       {int((visits.sum(axis=0) > 0).sum())} of {demos.n_states} "
-                 f"visited; {starts} distinct start states")
+    lines.append(
+        f"  states       {int((visits.sum(axis=0) > 0).sum())} of {demos.n_states} "
+        f"visited; {starts} distinct start states"
+    )
     return "\n".join(lines)
 
 
@@ -139,10 +174,16 @@ def _plot(demos: Demonstrations, paths: tuple[Path, Path]) -> None:
     alpha = np.asarray(demos.experts.get("alpha", []), dtype=np.float64)
     written = []
     if alpha.ndim == 2 and alpha.shape[1] == demos.expert_features.shape[1]:
-        written.append(viz.plot_expert_competence(
-            alpha @ demos.expert_features.T, grid, paths[0], centres=demos.experts.get("centres"),
-            title=f"Mean beta per expert (omega={demos.experts.get('omega')}, "
-                  f"mu0={demos.experts.get('mu0')})"))
+        written.append(
+            viz.plot_expert_competence(
+                alpha @ demos.expert_features.T,
+                grid,
+                paths[0],
+                centres=demos.experts.get("centres"),
+                title=f"Mean beta per expert (omega={demos.experts.get('omega')}, "
+                f"mu0={demos.experts.get('mu0')})",
+            )
+        )
     written.append(viz.plot_state_visitation(demos, grid, paths[1]))
     for path in written:
         print(f"wrote {path}")
@@ -187,16 +228,24 @@ def main(args: argparse.Namespace) -> int:
     from irl_bench.experts import generate_demonstrations
 
     demos = generate_demonstrations(
-        mdp, args.policy, n=args.n, horizon=args.horizon, sigma2=args.sigma2, omega=args.omega,
-        mu0=args.mu0, rng=np.random.default_rng(args.seed), data_seed=args.seed,
+        mdp,
+        args.policy,
+        n=args.n,
+        horizon=args.horizon,
+        sigma2=args.sigma2,
+        omega=args.omega,
+        mu0=args.mu0,
+        rng=np.random.default_rng(args.seed),
+        data_seed=args.seed,
     )
     try:
         demos.save(out)
     except OSError as error:
         raise UsageError(f"cannot write --out {out}: {error.strerror or error}") from None
-    print(f"wrote {out}: {demos.n_experts} experts x {demos.n_demos} data points x "
-          f"{demos.horizon} steps, {demos.policy} policy, {demos.env_id}, seed {args.seed}")
+    print(
+        f"wrote {out}: {demos.n_experts} experts x {demos.n_demos} data points x "
+        f"{demos.horizon} steps, {demos.policy} policy, {demos.env_id}, seed {args.seed}"
+    )
     if paths is not None:
         _plot(demos, paths)
     return 0
-
