@@ -1,0 +1,103 @@
+"""``irl-bench sweep PROTOCOL``: run every cell of a protocol, resumably."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+from pathlib import Path
+
+HELP = "run every cell of a benchmark protocol (smoke, digiovanni2020 or a .toml) resumably"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "protocol", help="protocol name (smoke, digiovanni2020) or path of a protocol .toml file"
+    )
+    parser.add_argument(
+        "--executor",
+        choices=("serial", "process", "ray"),
+        default="process",
+        help="where cells run: in this process, local worker processes (default) or Ray",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address (e.g. 'auto' or 'ray://host:10001'); default: start Ray here",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help=f"parallel cells (default: the CPU count, {os.cpu_count()})",
+    )
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=None,
+        help="results CSV to append to and resume from (default: results/<protocol>.csv)",
+    )
+    parser.add_argument(
+        "--cells",
+        default=None,
+        metavar="PATTERN",
+        help="only cells whose id matches this shell pattern, e.g. '*/myopic/defaults/*'",
+    )
+    parser.add_argument("--list", action="store_true", help="print the cell ids and exit")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    from irl_bench.cli import UsageError
+    from irl_bench.protocol import ProtocolError, load_protocol
+    from irl_bench.sweep import SweepError, run_sweep
+
+    try:
+        protocol = load_protocol(args.protocol)
+    except ProtocolError as error:
+        raise UsageError(str(error)) from error
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.list:
+        for cell in protocol.cells(args.cells):
+            print(cell.id)
+        return 0
+    results = args.results or Path("results") / f"{protocol.name}.csv"
+
+    # SIGTERM stops as cleanly as Ctrl-C: finished cells are kept.
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        report = run_sweep(
+            protocol,
+            results=results,
+            executor=args.executor,
+            workers=args.workers,
+            address=args.address,
+            pattern=args.cells,
+            progress=not args.no_progress,
+        )
+    except SweepError as error:
+        raise UsageError(str(error)) from error
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+    out = sys.stderr
+    out.write(
+        f"sweep {protocol.name}: {len(report.completed)} cells run, {report.skipped} already "
+        f"complete, {len(report.failed)} failed, {report.rows_written} rows -> {results} "
+        f"({report.wall_seconds:.1f} s, executor {report.executor}, {report.workers} workers)\n"
+    )
+    if report.failed:
+        out.write(f"failed cells ({len(report.failed)}):\n")
+        for cell_id, error in report.failed:
+            out.write(f"  {cell_id}: {error}\n")
+        out.write("rerun the same command to retry them; finished cells are skipped\n")
+    if report.interrupted:
+        left = report.selected - report.skipped - len(report.completed) - len(report.failed)
+        out.write(f"interrupted: {left} cells not run; rerun the same command to resume\n")
+    return report.exit_code
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt

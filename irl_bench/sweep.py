@@ -1,0 +1,453 @@
+"""Run every cell of a protocol on one of three executors, resumably.
+
+The parent process is the only writer of the results file.  Workers (in-process,
+local processes or Ray tasks) run one cell each with
+:func:`irl_bench.runner.execute_run` and return its rows; the parent appends each
+finished cell's rows in one :func:`irl_bench.results.append_rows` call with
+SIGINT/SIGTERM blocked, so a Ctrl-C never splits a cell.
+
+Crash safety (SIGKILL at any moment):
+
+* rows are written whole (``append_rows``: one write per batch; a line torn by a
+  kill mid-write is marked ``#torn`` by the next append and never read as a row);
+* a cell counts as complete only when every one of its ``trials x (algos + 2)``
+  ``(trial, algo)`` rows is in the file; a cell cut short by a kill during its
+  write is re-run and only its missing rows are appended.  Rows depend only on the
+  cell (its seed is derived from its id), so the union is the uninterrupted cell.
+
+Hence rerunning the same command after any interruption converges to exactly one
+row per ``(run_id, trial, algo)``: cells in flight are lost, nothing is duplicated.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import multiprocessing
+import os
+import signal
+import sys
+import time
+import traceback
+from collections.abc import Generator, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from irl_bench.protocol import Cell, Protocol
+
+EXECUTORS = ("serial", "process", "ray")
+"""Names accepted by :func:`run_sweep`."""
+
+BLAS_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "NUMEXPR_NUM_THREADS": "1",
+}
+"""Environment of worker processes: one BLAS thread each, so N workers use N cores."""
+
+
+BASELINES = ("true-theta", "random-theta")
+"""Estimators the runner adds to every run."""
+
+
+class SweepError(RuntimeError):
+    """A sweep that cannot start (bad executor, unknown algorithm, conflicting results)."""
+
+
+@dataclass(frozen=True)
+class CellOutcome:
+    """What a worker sends back for one cell."""
+
+    cell_id: str
+    """The cell's id (= run_id of its rows)."""
+    rows: list[dict[str, Any]] | None
+    """The cell's rows, or None if it failed."""
+    error: str | None = None
+    """One line ``"ErrorType: message"`` when the cell failed."""
+    details: str = ""
+    """The worker's traceback when the cell failed."""
+    seconds: float = 0.0
+    """Wall time of the cell in the worker."""
+
+
+@dataclass
+class SweepReport:
+    """Summary of one :func:`run_sweep` call."""
+
+    protocol: str
+    """Protocol name."""
+    executor: str
+    """Executor used."""
+    workers: int
+    """Worker count (1 for serial)."""
+    selected: int = 0
+    """Cells of the protocol selected by the pattern."""
+    skipped: int = 0
+    """Selected cells already complete in the results file."""
+    completed: list[str] = field(default_factory=list)
+    """Cells run and written by this call."""
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    """(cell id, one-line error) of the cells that raised."""
+    rows_written: int = 0
+    """Rows appended to the results file."""
+    interrupted: bool = False
+    """True if Ctrl-C / SIGTERM stopped the sweep."""
+    wall_seconds: float = 0.0
+    """Wall time of the call."""
+
+    @property
+    def exit_code(self) -> int:
+        """130 if interrupted, 1 if a cell failed, else 0."""
+        if self.interrupted:
+            return 130
+        return 1 if self.failed else 0
+
+
+def run_cell(cell_id: str, spec: Any) -> CellOutcome:
+    """Run one cell and return its rows, or its error (never raises an Exception)."""
+    from irl_bench.runner import execute_run
+
+    start = time.perf_counter()
+    try:
+        with one_blas_thread():
+            rows = execute_run(spec)
+    except Exception as error:
+        text = str(error).strip().splitlines()
+        message = f"{type(error).__name__}: {text[0] if text else ''}".rstrip(": ")
+        return CellOutcome(
+            cell_id=cell_id,
+            rows=None,
+            error=message,
+            details=traceback.format_exc(),
+            seconds=time.perf_counter() - start,
+        )
+    return CellOutcome(cell_id=cell_id, rows=rows, seconds=time.perf_counter() - start)
+
+
+def one_blas_thread() -> contextlib.AbstractContextManager[Any]:
+    """Limit the loaded BLAS libraries to one thread (threadpoolctl, when installed).
+
+    Besides avoiding oversubscription, this makes rows bit-identical across executors:
+    OpenBLAS sums in a different order with another thread count, which moves results
+    in the last bits.  Spawned workers also get :data:`BLAS_ENV`.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1)
+
+
+def row_key(row: Any) -> tuple[int, str]:
+    """The identity of a row within its run: (trial, algo)."""
+    return int(row["trial"]), str(row["algo"])
+
+
+def expected_keys(cell: Cell) -> set[tuple[int, str]]:
+    """Every (trial, algo) a complete cell writes."""
+    algos = tuple(cell.spec.algos) + tuple(a for a in BASELINES if a not in cell.spec.algos)
+    return {(trial, algo) for trial in range(cell.spec.trials) for algo in algos}
+
+
+def rows_present(results: Path, cells: Sequence[Cell]) -> dict[str, set[tuple[int, str]]]:
+    """(trial, algo) keys already in ``results`` for each of ``cells`` that has any.
+
+    Raises SweepError if the file holds rows of a cell that the cell would never
+    write (the protocol changed under the same results file) or a row twice.
+    """
+    if not results.exists() or results.stat().st_size == 0:
+        return {}
+    from irl_bench.results import read_results
+
+    frame = read_results(results)
+    by_id = {cell.id: cell for cell in cells}
+    frame = frame[frame["run_id"].astype(str).isin(by_id)]
+    present: dict[str, set[tuple[int, str]]] = {}
+    for run_id, group in frame.groupby("run_id", sort=False):
+        cell = by_id[str(run_id)]
+        keys = [(int(t), str(a)) for t, a in zip(group["trial"], group["algo"], strict=True)]
+        unique = set(keys)
+        if len(unique) != len(keys):
+            raise SweepError(
+                f"{results} holds duplicate rows for cell {run_id}; it was not written by "
+                "this sweep alone. Use a fresh --results file."
+            )
+        stray = unique - expected_keys(cell)
+        seeds = {int(seed) for seed in group["seed"]}
+        if stray or seeds != {int(cell.spec.seed)}:
+            raise SweepError(
+                f"{results} holds rows for cell {run_id} that do not match the protocol "
+                f"(seed {sorted(seeds)} vs {cell.spec.seed}, or trials/algorithms changed). "
+                "Use a fresh --results file for a changed protocol."
+            )
+        present[str(run_id)] = unique
+    return present
+
+
+def validate_protocol(protocol: Protocol) -> None:
+    """Fail before any work if an algorithm name or environment id is wrong."""
+    from irl_bench.algorithms import UnknownAlgorithmError, get
+    from irl_bench.mdp import MDPError, make_mdp
+
+    for algo in protocol.algos:
+        try:
+            get(algo)
+        except UnknownAlgorithmError as error:
+            raise SweepError(f"protocol {protocol.name}: {error}") from error
+    for seed in protocol.seeds:
+        env = protocol.env.format(seed=seed)
+        try:
+            make_mdp(env)
+        except MDPError as error:
+            raise SweepError(f"protocol {protocol.name}: environment '{env}': {error}") from error
+
+
+def run_sweep(
+    protocol: Protocol,
+    *,
+    results: str | Path,
+    executor: str = "process",
+    workers: int | None = None,
+    address: str | None = None,
+    pattern: str | None = None,
+    progress: bool = True,
+    stream: TextIO | None = None,
+) -> SweepReport:
+    """Run the protocol's cells not yet complete in ``results``; see the module docstring.
+
+    ``stream`` (default stderr) receives the progress bar, one line per failed cell
+    and nothing else.  Ctrl-C (or SIGTERM) stops cleanly: finished cells are kept
+    and the report says ``interrupted``.
+    """
+    stream = sys.stderr if stream is None else stream
+    if executor not in EXECUTORS:
+        raise SweepError(f"unknown executor '{executor}'; choose one of {', '.join(EXECUTORS)}")
+    if executor != "ray" and address is not None:
+        raise SweepError("--address is only for --executor ray")
+    if executor == "serial":
+        workers = 1
+    workers = int(workers or os.cpu_count() or 1)
+    if workers < 1:
+        raise SweepError(f"workers must be >= 1, got {workers}")
+    started = time.perf_counter()
+    validate_protocol(protocol)
+    results = Path(results)
+    cells = protocol.cells(pattern)
+    if not cells:
+        raise SweepError(f"no cell of protocol {protocol.name} matches '{pattern}'")
+    report = SweepReport(protocol=protocol.name, executor=executor, workers=workers)
+    report.selected = len(cells)
+
+    results.parent.mkdir(parents=True, exist_ok=True)
+    present = rows_present(results, cells)
+    todo = [cell for cell in cells if present.get(cell.id, set()) != expected_keys(cell)]
+    report.skipped = len(cells) - len(todo)
+    by_id = {cell.id: cell for cell in todo}
+
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=len(todo),
+        desc=protocol.name,
+        unit="cell",
+        file=stream,
+        disable=not progress or not todo,
+        dynamic_ncols=True,
+    )
+    outcomes = _outcomes(executor, todo, workers, address)
+    try:
+        for outcome in outcomes:
+            cell = by_id[outcome.cell_id]
+            if outcome.rows is None:
+                report.failed.append((cell.id, outcome.error or "unknown error"))
+                bar.write(f"cell {cell.id} failed: {outcome.error}", file=stream)
+            else:
+                report.rows_written += _write_cell(results, cell, outcome.rows, present)
+                report.completed.append(cell.id)
+            done, failed = len(report.completed), len(report.failed)
+            left = len(todo) - done - failed
+            bar.set_postfix_str(f"done={done} failed={failed} left={left}", refresh=False)
+            bar.update(1)
+    except KeyboardInterrupt:
+        report.interrupted = True
+    finally:
+        with _signals_blocked():
+            outcomes.close()
+        bar.close()
+    report.wall_seconds = time.perf_counter() - started
+    _log_sweep(results, report)
+    return report
+
+
+def _write_cell(
+    results: Path,
+    cell: Cell,
+    rows: list[dict[str, Any]],
+    present: dict[str, set[tuple[int, str]]],
+) -> int:
+    """Append the rows of ``cell`` not already in the file; returns how many."""
+    from irl_bench.results import append_rows
+
+    keys = [row_key(row) for row in rows]
+    if set(keys) != expected_keys(cell) or len(set(keys)) != len(keys):
+        raise SweepError(
+            f"cell {cell.id} returned {len(rows)} rows, expected one per (trial, algo): "
+            f"{cell.expected_rows}; this is a bug in the runner"
+        )
+    already = present.get(cell.id, set())
+    missing = [row for row, key in zip(rows, keys, strict=True) if key not in already]
+    with _signals_blocked():
+        append_rows(results, missing)
+    present[cell.id] = set(keys)
+    return len(missing)
+
+
+@contextlib.contextmanager
+def _signals_blocked() -> Iterator[None]:
+    """Defer SIGINT/SIGTERM (delivered on exit) so a write or a cleanup is not cut short."""
+    blockable = hasattr(signal, "pthread_sigmask")
+    signals = {signal.SIGINT, signal.SIGTERM}
+    if blockable:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    try:
+        yield
+    finally:
+        if blockable:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _outcomes(
+    executor: str, cells: list[Cell], workers: int, address: str | None
+) -> Generator[CellOutcome, None, None]:
+    if executor == "serial" or not cells:
+        return _serial_outcomes(cells)
+    if executor == "process":
+        return _process_outcomes(cells, workers)
+    return _ray_outcomes(cells, workers, address)
+
+
+def _serial_outcomes(cells: list[Cell]) -> Generator[CellOutcome, None, None]:
+    for cell in cells:
+        yield run_cell(cell.id, cell.spec)
+
+
+def _worker_init() -> None:
+    # Ctrl-C in a terminal signals the whole process group; the parent alone handles it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _environment(values: dict[str, str]) -> Iterator[None]:
+    old = {key: os.environ.get(key) for key in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for key, value in old.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _process_outcomes(cells: list[Cell], workers: int) -> Generator[CellOutcome, None, None]:
+    # "spawn": a fresh interpreter reads BLAS_ENV before NumPy loads its BLAS (a forked
+    # child would inherit the parent's thread pool), and no parent state leaks in.
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(cells)), mp_context=context, initializer=_worker_init
+    )
+    futures = {}
+    try:
+        # Workers start during submit, so they inherit this environment.
+        with _environment(BLAS_ENV):
+            for cell in cells:
+                futures[pool.submit(run_cell, cell.id, cell.spec)] = cell
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                cell = futures[future]
+                try:
+                    yield future.result()
+                except Exception as error:  # the worker died (BrokenProcessPool, ...)
+                    yield CellOutcome(cell.id, None, error=f"{type(error).__name__}: {error}")
+        pool.shutdown(wait=True)
+    finally:
+        # On an interrupt: drop queued cells and stop the cells in flight now.
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        for process in processes:
+            process.join(timeout=5)
+
+
+def _ray_outcomes(
+    cells: list[Cell], workers: int, address: str | None
+) -> Generator[CellOutcome, None, None]:
+    try:
+        import ray
+    except ImportError as error:
+        raise SweepError(
+            "the ray executor needs Ray: pip install 'irl-bench[ray]' (or use --executor process)"
+        ) from error
+    started_here = not ray.is_initialized()
+    if started_here:
+        options: dict[str, Any] = {
+            "runtime_env": {"env_vars": dict(BLAS_ENV)},
+            "log_to_driver": False,
+            "configure_logging": False,
+        }
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False, **options)
+        else:
+            ray.init(address=address, **options)
+    remote_cell = ray.remote(num_cpus=1, max_retries=0)(run_cell)
+    pending: dict[Any, Cell] = {}
+    try:
+        for cell in cells:
+            pending[remote_cell.remote(cell.id, cell.spec)] = cell
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                cell = pending.pop(ref)
+                try:
+                    yield ray.get(ref)
+                except Exception as error:  # the task's worker died
+                    yield CellOutcome(cell.id, None, error=f"{type(error).__name__}: {error}")
+    finally:
+        for ref in pending:
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
+        if started_here:
+            ray.shutdown()
+
+
+def sweep_log_path(results: str | Path) -> Path:
+    """Sidecar file next to the results: one JSON line per sweep call (read by leaderboard)."""
+    results = Path(results)
+    return results.with_name(results.name + ".sweeps.jsonl")
+
+
+def _log_sweep(results: Path, report: SweepReport) -> None:
+    record = {
+        "protocol": report.protocol,
+        "executor": report.executor,
+        "workers": report.workers,
+        "cpu_count": os.cpu_count(),
+        "selected": report.selected,
+        "skipped": report.skipped,
+        "completed": len(report.completed),
+        "failed": len(report.failed),
+        "rows_written": report.rows_written,
+        "interrupted": report.interrupted,
+        "wall_seconds": round(report.wall_seconds, 3),
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    with _signals_blocked(), open(sweep_log_path(results), "a", encoding="utf-8") as handle:
+        handle.write(json.dumps(record) + "\n")
