@@ -16,14 +16,16 @@ actions, ``d`` reward features, ``p`` expert features, ``B`` reparameterisation 
 - Each data point's objective also holds the constants ``sum_i log rho(s_{i,1})`` and
   ``sum_{i, t<T} log P[s_t, a_t, s_{t+1}]``.
 
-Array layout of one update (chosen so that sums over the 4 actions are cheap):
-``R[j, a, i, t]``, features ``F[j, a, i, t, k]``, EM draws ``beta[j, i, t, b]``.
+Array layout of one update: ``R[j, i, t, a]``, features ``F[j, i, t, a, k]``, EM draws
+``beta[j, i, t, b]`` and exponentials ``e[j, i, t, a, b]`` (so that the sums over actions
+and over draws are small batched matrix products).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 
 import numpy as np
 
@@ -41,9 +43,9 @@ class DataTensors:
     """Everything the objectives need from a data set, gathered once per fit."""
 
     features: FloatArray
-    """``[N, A, m, T, d]`` ``Phi[s_{i,t}, a]`` for every action ``a``."""
+    """``[N, m, T, A, d]`` ``Phi[s_{i,t}, a]`` for every action ``a``."""
     taken: FloatArray
-    """``[N, A, m, T]`` 1.0 where ``a`` is the recorded action ``a_{i,t}``, else 0.0."""
+    """``[N, m, T, A]`` 1.0 where ``a`` is the recorded action ``a_{i,t}``, else 0.0."""
     expert_features: FloatArray
     """``[N, m, T, p]`` ``eta(s_{i,t})``."""
     constant: FloatArray
@@ -90,10 +92,10 @@ def data_tensors(mdp: TabularMDP, demos: Demonstrations) -> DataTensors:
         )
     constant = log_start.sum(axis=0) + log_step.sum(axis=(0, 2))  # [N]
     phi = np.asarray(mdp.expected_features)  # Phi[s, a, k]
-    features = np.ascontiguousarray(phi[states].transpose(1, 3, 0, 2, 4))  # [N, A, m, T, d]
+    features = np.ascontiguousarray(phi[states].transpose(1, 0, 2, 3, 4))  # [N, m, T, A, d]
     taken = np.ascontiguousarray(
-        (actions[..., None] == np.arange(n_actions)).transpose(1, 3, 0, 2).astype(np.float64)
-    )  # [N, A, m, T]
+        (actions[..., None] == np.arange(n_actions)).transpose(1, 0, 2, 3).astype(np.float64)
+    )  # [N, m, T, A]
     expert = np.ascontiguousarray(eta[states].transpose(1, 0, 2, 3))  # [N, m, T, p]
     return DataTensors(features, taken, expert, constant)
 
@@ -103,9 +105,9 @@ class Batch:
     """One data point per trial, plus each trial's fixed draws."""
 
     features: FloatArray
-    """``[J, A, m, T, d]``."""
+    """``[J, m, T, A, d]``."""
     taken: FloatArray
-    """``[J, A, m, T]``."""
+    """``[J, m, T, A]``."""
     expert_features: FloatArray
     """``[J, m, T, p]``."""
     constant: FloatArray
@@ -114,6 +116,15 @@ class Batch:
     """``[J, A]`` ``log w_a`` of the ``log Z`` estimate (``-inf`` drops an action)."""
     eps: FloatArray | None = None
     """``[J, T, B]`` standard-normal draws of MEIRL-EM (shared by experts and data points)."""
+    eps_basis: FloatArray | None = None
+    """``[J, T, B, 2]`` ``(1, eps)``, so that sums over draws are matrix products."""
+
+
+def eps_basis(eps: FloatArray | None) -> FloatArray | None:
+    """``[J, T, B, 2]`` the stack of ones and ``eps`` (computed once per fit)."""
+    if eps is None:
+        return None
+    return np.stack([np.ones_like(eps), eps], axis=-1)
 
 
 def gather(
@@ -121,8 +132,10 @@ def gather(
     index: IntArray,
     log_weights: FloatArray,
     eps: FloatArray | None = None,
+    basis: FloatArray | None = None,
 ) -> Batch:
-    """The batch of data points ``index[j]`` (one per trial)."""
+    """The batch of data points ``index[j]`` (one per trial); ``basis`` is
+    ``eps_basis(eps)``, computed here when not given."""
     return Batch(
         features=data.features[index],
         taken=data.taken[index],
@@ -130,6 +143,7 @@ def gather(
         constant=data.constant[index],
         log_weights=log_weights,
         eps=eps,
+        eps_basis=eps_basis(eps) if basis is None else basis,
     )
 
 
@@ -157,10 +171,34 @@ def log_partition(
     Stable: the largest exponent among actions with ``w_a > 0`` is subtracted.
     """
     x = beta[..., None] * rewards + log_w
-    shift = x.max(axis=-1)
+    shift = _last_max(x)
     e = np.exp(x - shift[..., None])
-    total = e.sum(axis=-1)
+    total = _last_sum(e)
     return shift + np.log(total), e / total[..., None]
+
+
+# NumPy reduces a short last axis (the 4 actions) slowly; slice-wise maxima and sums give
+# the same values per element, several times faster, and stay elementwise (so a trial's
+# result never depends on how many trials share the arrays).
+def _last_max(x: FloatArray) -> FloatArray:
+    out = x[..., 0].copy()
+    for a in range(1, x.shape[-1]):
+        np.maximum(out, x[..., a], out=out)
+    return out
+
+
+def _last_min(x: FloatArray) -> FloatArray:
+    out = x[..., 0].copy()
+    for a in range(1, x.shape[-1]):
+        np.minimum(out, x[..., a], out=out)
+    return out
+
+
+def _last_sum(x: FloatArray) -> FloatArray:
+    out = x[..., 0].copy()
+    for a in range(1, x.shape[-1]):
+        np.add(out, x[..., a], out=out)
+    return out
 
 
 # --------------------------------------------------------------------------- parameters
@@ -186,23 +224,24 @@ class Layout:
 
     blocks: tuple[Block, ...]
 
+    def __post_init__(self) -> None:
+        spans, start = [], 0
+        for b in self.blocks:
+            spans.append((b.name, slice(start, start + b.size), b.shape))
+            start += b.size
+        object.__setattr__(self, "_spans", tuple(spans))
+
     @property
     def size(self) -> int:
         return sum(b.size for b in self.blocks)
 
     def slices(self) -> dict[str, slice]:
-        out, start = {}, 0
-        for b in self.blocks:
-            out[b.name] = slice(start, start + b.size)
-            start += b.size
-        return out
+        return {name: span for name, span, _ in self._spans}
 
     def views(self, x: FloatArray) -> dict[str, FloatArray]:
         """Views ``[J, *shape]`` of each block of ``x`` ``[J, P]`` (no copies)."""
-        return {
-            b.name: x[:, s].reshape(x.shape[0], *b.shape)
-            for b, s in zip(self.blocks, self.slices().values(), strict=True)
-        }
+        n = x.shape[0]
+        return {name: x[:, span].reshape(n, *shape) for name, span, shape in self._spans}
 
     def pack(self, params: dict[str, FloatArray]) -> FloatArray:
         """``[J, P]`` from blocks ``[J, *shape]`` (or ``[*shape]`` for one trial)."""
@@ -250,17 +289,15 @@ def em_layout(m: int, p: int, d: int) -> Layout:
 
 
 def _rewards(batch: Batch, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """``R[j, a, i, t]`` and the reward of the taken action ``Ra[j, i, t]``."""
+    """``R[j, i, t, a]`` and the reward of the taken action ``Ra[j, i, t]``."""
     f = batch.features
-    n_trials, n_actions, m, horizon, d = f.shape
-    r = np.matmul(f.reshape(n_trials, -1, d), theta[:, :, None]).reshape(
-        n_trials, n_actions, m, horizon
-    )
-    return r, (batch.taken * r).sum(axis=1)
+    n_trials, d = f.shape[0], f.shape[-1]
+    r = np.matmul(f.reshape(n_trials, -1, d), theta[:, :, None]).reshape(f.shape[:-1])
+    return r, _last_sum(batch.taken * r)
 
 
 def _theta_gradient(batch: Batch, coef: FloatArray) -> FloatArray:
-    """``[J, d]`` ``sum_{a,i,t} coef[j, a, i, t] F[j, a, i, t, :]``."""
+    """``[J, d]`` ``sum_{i,t,a} coef[j, i, t, a] F[j, i, t, a, :]``."""
     f = batch.features
     n_trials, d = f.shape[0], f.shape[-1]
     return np.matmul(coef.reshape(n_trials, 1, -1), f.reshape(n_trials, -1, d))[:, 0, :]
@@ -273,24 +310,19 @@ def _expert_sum(coef: FloatArray, eta: FloatArray) -> FloatArray:
 
 def _loglik_terms(
     batch: Batch, beta: FloatArray, theta: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Shared by Det and Unif, with ``beta[j, i, t]`` given.
 
-    Returns the objective ``[J]``, the theta gradient ``[J, d]``, ``Ra - Rbar`` ``[J, m, T]``
-    (so ``d f / d beta_{i,t} = Ra - Rbar``) and ``log Z`` ``[J, m, T]``.
+    Returns the objective ``[J]``, the theta gradient ``[J, d]`` and ``Ra - Rbar``
+    ``[J, m, T]`` (``d f / d beta_{i,t}``, with ``Rbar = d log Z / d beta``).
     """
     r, r_taken = _rewards(batch, theta)
-    x = beta[:, None] * r + batch.log_weights[:, :, None, None]  # [J, A, m, T]
-    shift = x.max(axis=1)
-    e = np.exp(x - shift[:, None])
-    total = e.sum(axis=1)
-    log_z = shift + np.log(total)
-    prob = e / total[:, None]  # p[j, a, i, t]
-    r_bar = (prob * r).sum(axis=1)
+    log_z, prob = log_partition(beta, r, batch.log_weights[:, None, None, :])
+    r_bar = _last_sum(prob * r)
     objective = (beta * r_taken - log_z).sum(axis=(1, 2)) + batch.constant
     # d/dtheta sum_{i,t} beta (Phi[s, a_t] - sum_a p_a Phi[s, a])
-    grad_theta = _theta_gradient(batch, beta[:, None] * (batch.taken - prob))
-    return objective, grad_theta, r_taken - r_bar, log_z
+    grad_theta = _theta_gradient(batch, beta[..., None] * (batch.taken - prob))
+    return objective, grad_theta, r_taken - r_bar
 
 
 def det_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArray) -> FloatArray:
@@ -302,7 +334,7 @@ def det_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatAr
     v = layout.views(x)
     g = layout.views(grad_out)
     beta = np.matmul(batch.expert_features, v["alpha"][..., None])[..., 0]  # [J, m, T]
-    objective, g["theta"][...], d_beta, _ = _loglik_terms(batch, beta, v["theta"])
+    objective, g["theta"][...], d_beta = _loglik_terms(batch, beta, v["theta"])
     g["alpha"][...] = _expert_sum(d_beta, batch.expert_features)
     return objective
 
@@ -311,77 +343,146 @@ def unif_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatA
     """MEIRL-Unif log-likelihood ``[J]`` (one ``beta_i`` per expert); gradient into ``grad_out``."""
     v = layout.views(x)
     g = layout.views(grad_out)
-    horizon = batch.taken.shape[-1]
+    horizon = batch.taken.shape[2]
     beta = np.repeat(v["beta"][:, :, None], horizon, axis=2)  # [J, m, T]
-    objective, g["theta"][...], d_beta, _ = _loglik_terms(batch, beta, v["theta"])
+    objective, g["theta"][...], d_beta = _loglik_terms(batch, beta, v["theta"])
     g["beta"][...] = d_beta.sum(axis=2)
     return objective
+
+
+_local = threading.local()
+
+
+def _buffer(name: str, shape: tuple[int, ...]) -> FloatArray:
+    """A reusable scratch array (per thread): the big per-update arrays of MEIRL-EM are
+    allocated once per fit instead of once per update (fresh pages cost as much as the
+    arithmetic at these sizes)."""
+    cache = getattr(_local, "buffers", None)
+    if cache is None:
+        cache = _local.buffers = {}
+    array = cache.get(name)
+    if array is None or array.shape != shape:
+        array = cache[name] = np.empty(shape)
+    return array
+
+
+#: Largest ``|beta| * (R_max - R_min) / 2`` for which MEIRL-EM's fast ``log Z`` (shifted by
+#: ``beta`` times the mid-range reward) cannot overflow; beyond it a max-shift is used.
+_FAST_EXPONENT_LIMIT = 600.0
+
+
+def _em_exponentials(
+    beta: FloatArray, r: FloatArray, log_w: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``e[j, i, t, a, b] = w_a exp(beta_b R_a - shift_b)``/``w_a`` and ``shift[j, i, t, b]``.
+
+    Returns ``e`` (without the weights), ``shift`` and the weights ``w`` ``[J, A]``.
+    The shift is ``beta_b * (R_max + R_min) / 2`` over the drawn actions (one pass over
+    the big array instead of a max and a subtraction); a trial whose exponents could
+    overflow that way falls back to the exact max-shift, row by row, so a trial's result
+    never depends on the others.
+    """
+    supported = np.isfinite(log_w)[:, None, None, :]  # [J, 1, 1, A]
+    if supported.all():
+        r_hi, r_lo = _last_max(r), _last_min(r)  # [J, m, T]
+    else:
+        r_hi = _last_max(np.where(supported, r, -np.inf))
+        r_lo = _last_min(np.where(supported, r, np.inf))
+    r_mid = 0.5 * (r_hi + r_lo)
+    # undrawn actions get exponent 0 (finite) and weight 0
+    r_centred = r - r_mid[..., None]  # [J, m, T, A]
+    if not supported.all():
+        r_centred = np.where(supported, r_centred, 0.0)
+    e = np.multiply(
+        beta[:, :, :, None, :], r_centred[..., None], out=_buffer("e", (*r.shape, beta.shape[-1]))
+    )  # [J, m, T, A, B]
+    shift = np.multiply(beta, r_mid[..., None], out=_buffer("shift", beta.shape))  # [J, m, T, B]
+    beta_abs = np.maximum(beta.max(axis=(1, 2, 3)), -beta.min(axis=(1, 2, 3)))
+    reach = beta_abs * 0.5 * (r_hi - r_lo).max(axis=(1, 2))  # [J]
+    risky = ~(reach <= _FAST_EXPONENT_LIMIT)
+    if risky.any():
+        rows = np.flatnonzero(risky)
+        r_safe = np.where(supported[rows], r[rows], r_hi[rows][..., None])
+        x = beta[rows][:, :, :, None, :] * r_safe[..., None]
+        top = x.max(axis=3)
+        e[rows] = x - top[:, :, :, None, :]
+        shift[rows] = top
+    np.exp(e, out=e)
+    return e, shift, np.exp(log_w)
 
 
 def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArray) -> FloatArray:
     """MEIRL-EM evidence lower bound ``[J]``; its exact gradient into ``grad_out``.
 
-    ``q(beta_{i,t}) = N(mu + s2 Ra + phi_1, s2 + phi_2)`` with ``mu = alpha_i . eta(s_t)``,
-    ``s2 = sigma_i^2``, ``Ra = R_theta(s_t, a_t)``; ``beta_b = mean + sqrt(v) eps_b[t]``;
+    ``q(beta_{i,t}) = N(mu + s2 Ra + phi_1, v)``, ``v = s2 + phi_2``, with
+    ``mu = alpha_i . eta(s_t)``, ``s2 = sigma_i^2``, ``Ra = R_theta(s_t, a_t)``;
+    ``beta_b = mean + sqrt(v) eps_b[t]``;
     ``ELBO = sum_{i,t} (1/B) sum_b [log N(beta_b; mu, s2) + beta_b Ra - log Z(beta_b)
     - log q(beta_b)] + constants``.  The gradient is the total derivative through the
     reparameterisation, including theta's path through the mean of ``q``.
+
+    Sums over ``b`` of polynomials in ``eps`` use the moments ``sum_b eps`` and
+    ``sum_b eps^2``; only ``log Z`` and ``Rbar`` need the full ``[J, m, T, A, B]`` array.
     """
     v = layout.views(x)
     g = layout.views(grad_out)
-    horizon = batch.taken.shape[-1]
     theta, alpha, sigma2, phi = v["theta"], v["alpha"], v["sigma2"], v["phi"]
     eps = batch.eps  # [J, T, B]
     n_draws = eps.shape[-1]
-    r, r_taken = _rewards(batch, theta)  # [J, A, m, T], [J, m, T]
+    horizon = eps.shape[1]
+    e1 = eps.sum(axis=-1)[:, None, :]  # sum_b eps, [J, 1, T]
+    e2 = np.einsum("jtb,jtb->jt", eps, eps)[:, None, :]  # sum_b eps^2
+    r, r_taken = _rewards(batch, theta)  # [J, m, T, A], [J, m, T]
     mu = np.matmul(batch.expert_features, alpha[..., None])[..., 0]  # [J, m, T]
     s2 = sigma2[:, :, None]  # [J, m, 1]
     var = s2 + phi[:, :, 1:2]
     sd = np.sqrt(var)
-    # g_b = beta_b - mu = s2 Ra + phi_1 + sd eps_b
-    offset = s2 * r_taken + phi[:, :, 0:1]  # [J, m, T]
-    dev = offset[..., None] + sd[..., None] * eps[:, None]  # [J, m, T, B]
-    beta = mu[..., None] + dev
-    x_exp = beta[:, None] * r[..., None] + batch.log_weights[:, :, None, None, None]
-    shift = x_exp.max(axis=1)  # [J, m, T, B]
-    np.subtract(x_exp, shift[:, None], out=x_exp)
-    e = np.exp(x_exp, out=x_exp)  # [J, A, m, T, B]
-    total = e.sum(axis=1)
-    log_z = shift + np.log(total)
-    inv_total = 1.0 / total
-    np.multiply(e, inv_total[:, None], out=e)  # now p[j, a, i, t, b]
-    prob = e
-    r_bar = np.einsum("jaitb,jait->jitb", prob, r)  # [J, m, T, B]
+    offset = s2 * r_taken + phi[:, :, 0:1]  # mean - mu, [J, m, T]
+    beta = np.multiply(sd[..., None], eps[:, None], out=_buffer("beta", (*mu.shape, n_draws)))
+    beta += (mu + offset)[..., None]  # [J, m, T, B]
+    e, shift, w = _em_exponentials(beta, r, batch.log_weights)
+    # [w_a ; w_a R_a] @ e  ->  Z_b and sum_a w_a R_a e_ab
+    weights = np.empty((*r.shape[:3], 2, r.shape[3]))
+    weights[..., 0, :] = w[:, None, None, :]
+    weights[..., 1, :] = w[:, None, None, :] * r
+    sums = np.matmul(weights, e, out=_buffer("sums", (*r.shape[:3], 2, n_draws)))
+    total = sums[..., 0, :]  # [J, m, T, B]
+    inv_total = np.divide(1.0, total, out=_buffer("inv_total", beta.shape))
+    r_bar = np.multiply(sums[..., 1, :], inv_total, out=_buffer("r_bar", beta.shape))
+    log_total = np.log(total, out=_buffer("log_total", beta.shape))
+    log_z_sum = log_total.sum(axis=-1) + shift.sum(axis=-1)  # sum_b log Z_b, [J, m, T]
+    # sum_b Rbar_b and sum_b Rbar_b eps_b in one product
+    rb = np.matmul(r_bar[..., None, :], batch.eps_basis[:, None])[..., 0, :]  # [J, m, T, 2]
+    rb1, rb_eps = rb[..., 0], rb[..., 1]
     inv_s2 = 1.0 / s2
-    # per-draw ELBO term; the constant +eps^2/2 of -log q is kept for the reported value
+    # moments of dev_b = beta_b - mu = offset + sd eps_b
+    dev1 = n_draws * offset + sd * e1
+    dev2 = n_draws * offset**2 + 2.0 * offset * sd * e1 + var * e2
+    dev_eps = offset * e1 + sd * e2
+    beta1 = n_draws * mu + dev1
     term = (
-        -0.5 * (LOG_2PI + np.log(s2))[..., None]
-        - 0.5 * inv_s2[..., None] * dev**2
-        + beta * r_taken[..., None]
-        - log_z
-        + 0.5 * (LOG_2PI + np.log(var))[..., None]
-        + 0.5 * eps[:, None] ** 2
-    )
-    objective = term.sum(axis=(1, 2, 3)) / n_draws + batch.constant
-    # D_b = d term / d beta_b (others fixed) = -(beta_b - mu)/s2 + Ra - Rbar_b
-    d_beta = r_taken[..., None] - r_bar - inv_s2[..., None] * dev  # [J, m, T, B]
-    mean_d = d_beta.mean(axis=-1)  # [J, m, T]
-    half_eps_sd = eps[:, None] / (2.0 * sd[..., None])  # d sd eps / d var, [J, m, T, B]
-    g["alpha"][...] = _expert_sum(r_taken - r_bar.mean(axis=-1), batch.expert_features)
-    g["phi"][..., 0] = mean_d.sum(axis=2)
-    g["phi"][..., 1] = (d_beta * half_eps_sd).mean(axis=-1).sum(axis=2) + (
-        0.5 * horizon / var[..., 0]
-    )
-    g["sigma2"][...] = (
-        (d_beta * (r_taken[..., None] + half_eps_sd)).mean(axis=-1).sum(axis=2)
-        + horizon * (-0.5 * inv_s2[..., 0] + 0.5 / var[..., 0])
-        + 0.5 * (inv_s2**2 * (dev**2).mean(axis=-1)).sum(axis=2)
-    )
-    # theta: sum_b [beta_b (F_at - sum_a p_ab F_a) + D_b s2 F_at] / B
-    mean_beta = beta.mean(axis=-1)  # [J, m, T]
-    weight_taken = mean_beta + s2 * mean_d
-    expected = np.einsum("jaitb,jitb->jait", prob, beta) / n_draws  # [J, A, m, T]
-    g["theta"][...] = _theta_gradient(batch, batch.taken * weight_taken[:, None] - expected)
+        0.5 * n_draws * np.log(var * inv_s2)
+        - 0.5 * inv_s2 * dev2
+        + r_taken * beta1
+        - log_z_sum
+        + 0.5 * e2
+    )  # sum_b of the ELBO term, [J, m, T]
+    objective = term.sum(axis=(1, 2)) / n_draws + batch.constant
+    # D_b = d term / d beta_b (others fixed) = Ra - Rbar_b - dev_b / s2; its sums over b
+    d1 = n_draws * r_taken - rb1 - inv_s2 * dev1
+    d_eps = r_taken * e1 - rb_eps - inv_s2 * dev_eps
+    half_inv_sd = 0.5 / sd
+    g["alpha"][...] = _expert_sum(r_taken - rb1 / n_draws, batch.expert_features)
+    g["phi"][..., 0] = d1.sum(axis=2) / n_draws
+    g["phi"][..., 1] = (half_inv_sd * d_eps).sum(axis=2) / n_draws + 0.5 * horizon / var[..., 0]
+    g["sigma2"][...] = (r_taken * d1 + half_inv_sd * d_eps + 0.5 * inv_s2**2 * dev2).sum(
+        axis=2
+    ) / n_draws + horizon * (0.5 / var[..., 0] - 0.5 * inv_s2[..., 0])
+    # theta: (1/B) sum_b [beta_b (F_at - sum_a p_ab F_a) + D_b s2 F_at]
+    weight_taken = (beta1 + s2 * d1) / n_draws  # [J, m, T]
+    np.multiply(beta, inv_total, out=beta)
+    expected = np.matmul(e, beta[..., None])[..., 0] * (w[:, None, None, :] / n_draws)
+    g["theta"][...] = _theta_gradient(batch, batch.taken * weight_taken[..., None] - expected)
     return objective
 
 
@@ -445,8 +546,9 @@ def accelerated_ascent(
     best = x0.copy()
     best_f = np.full(n_trials, -np.inf)
     trace = np.empty((n_trials, n_updates))
+    basis = eps_basis(eps)
     for k in range(n_updates):
-        batch = gather(data, order[:, k], log_w, eps)
+        batch = gather(data, order[:, k], log_w, eps, basis)
         f = objective_fn(layout, y, batch, grad)
         trace[:, k] = f
         better = f > best_f
