@@ -311,15 +311,12 @@ def read_results(path: str | os.PathLike[str]) -> pd.DataFrame:
     path = Path(path)
     lines = list(_valid_lines(path)) if path.exists() else []
     text = HEADER_LINE + "".join(line + "\n" for line in lines)
-    dtypes: dict[str, Any] = {c: str for c in STRING_COLUMNS}
-    dtypes.update({c: "float64" for c in FLOAT_COLUMNS})
-    frame = pd.read_csv(
-        io.StringIO(text),
-        dtype=dtypes,
-        keep_default_na=False,
-        na_values={c: ["nan"] for c in FLOAT_COLUMNS},
-        float_precision="round_trip",
-    )
+    # Everything is read as text and converted here: Python's float() is exact.
+    frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
+    for column in FLOAT_COLUMNS:
+        frame[column] = np.array(
+            [float(x) if x else float("nan") for x in frame[column]], dtype=np.float64
+        )
     for column in INT_COLUMNS:
         values = frame[column].astype(str)
         missing = values == ""
