@@ -318,7 +318,13 @@ def published_summary(published: pd.DataFrame | None = None) -> pd.DataFrame:
 def reproduction(summary: pd.DataFrame, protocol: str) -> pd.DataFrame:
     """Our means beside the published ones for every group both have."""
     ours = summary[summary["protocol"] == protocol]
-    merged = ours.merge(published_summary(), on=["setting", "data_policy", "algo"], how="inner")
+    published = published_summary()
+    groups = set(zip(ours["setting"], ours["data_policy"], strict=True))
+    needed = set(zip(published["setting"], published["data_policy"], strict=True)) - {(ALL, ALL)}
+    if not needed <= groups:
+        # The aggregate is comparable only when the protocol covers every published group.
+        ours = ours[ours["setting"] != ALL]
+    merged = ours.merge(published, on=["setting", "data_policy", "algo"], how="inner")
     table = pd.DataFrame(
         {
             "setting": merged["setting"],

@@ -1,0 +1,61 @@
+"""``irl-bench leaderboard``: summary.csv, README.md, tables.tex and figures from results."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+HELP = "summarise results files into a leaderboard (CSV, markdown, LaTeX, Fig. 2/4 plots)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--results",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="PATH",
+        help="results CSV files (default: every results/*.csv)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("leaderboard"),
+        help="output directory (default: leaderboard/)",
+    )
+    parser.add_argument(
+        "--notes",
+        type=Path,
+        default=None,
+        help="markdown copied verbatim into README.md (default: OUT/NOTES.md if it exists)",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+
+
+def main(args: argparse.Namespace) -> int:
+    from irl_bench.cli import UsageError
+    from irl_bench.leaderboard import LeaderboardError, write_leaderboard
+    from irl_bench.results import ResultsError
+
+    results = args.results
+    if results is None:
+        results = sorted(Path("results").glob("*.csv"))
+        if not results:
+            raise UsageError("no results/*.csv found; pass --results PATH (run a sweep first)")
+    try:
+        written = write_leaderboard(results, args.out, notes=args.notes, plots=not args.no_plots)
+    except (LeaderboardError, ResultsError) as error:
+        raise UsageError(str(error)) from error
+    summary = written.summary
+    sys.stderr.write(
+        f"leaderboard: {len(summary)} groups from {len(results)} file(s) -> {written.out}/ "
+        f"({', '.join(p.name for p in written.files)})\n"
+    )
+    if written.reproduction is not None:
+        repro = written.reproduction
+        sys.stderr.write(
+            f"reproduction: {int(repro['within'].sum())} of {len(repro)} published means lie "
+            "within the combined uncertainty\n"
+        )
+    return 0
