@@ -35,12 +35,14 @@ ALGORITHMS = {
 }
 
 
-def time_fit(algo, mdp, demos, n_trials: int, seed: int) -> float:
-    """Milliseconds per estimate of one ``fit_trials`` call with ``n_trials`` generators."""
+def time_fit(algo, mdp, demos, n_trials: int, seed: int) -> tuple[float, float]:
+    """Wall and CPU milliseconds per estimate of one ``fit_trials`` call with ``n_trials``
+    generators (CPU time shows what the wall time would be on an idle machine)."""
     rngs = [np.random.default_rng([seed, j]) for j in range(n_trials)]
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     algo.fit_trials(mdp, demos, rngs)
-    return (time.perf_counter() - start) * 1e3 / n_trials
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    return wall * 1e3 / n_trials, cpu * 1e3 / n_trials
 
 
 def main() -> None:
@@ -56,10 +58,9 @@ def main() -> None:
         cls, target, published, table1 = ALGORITHMS[name]
         algo = cls()
         time_fit(algo, mdp, demos, 2, seed=0)  # warm-up: imports, caches, scratch buffers
-        vectorised = [
-            time_fit(algo, mdp, demos, args.trials, seed=r + 1) for r in range(args.repeats)
-        ]
-        single = [time_fit(algo, mdp, demos, 1, seed=100 + r) for r in range(args.repeats)]
+        runs = [time_fit(algo, mdp, demos, args.trials, seed=r + 1) for r in range(args.repeats)]
+        vectorised = [wall for wall, _ in runs]
+        single = [time_fit(algo, mdp, demos, 1, seed=100 + r)[0] for r in range(args.repeats)]
         median = statistics.median(vectorised)
         print(
             json.dumps(
@@ -69,6 +70,7 @@ def main() -> None:
                     "repeats": args.repeats,
                     "ms_per_estimate_median": round(median, 2),
                     "ms_per_estimate_min": round(min(vectorised), 2),
+                    "cpu_ms_per_estimate_median": round(statistics.median(c for _, c in runs), 2),
                     "ms_per_estimate_j1_median": round(statistics.median(single), 2),
                     "target_ms": target,
                     "meets_target": median <= target,

@@ -173,11 +173,19 @@ def direct_objective(cls, mdp, demos, n, params, is_actions, eps, log_z):
             s, a = s_seq[t], a_seq[t]
             reward = [float(phi_sa[s, b] @ theta) for b in range(n_actions)]
 
-            def log_z_of(beta, s=s, reward=reward):
+            def log_z_of(beta, reward=reward):
+                # written with an explicit max so that huge exponents stay finite
                 if log_z == "exact":
-                    return math.log(sum(math.exp(beta * r) for r in reward))
-                draws = [math.exp(beta * reward[b]) for b in is_actions]
-                return math.log(n_actions) + math.log(sum(draws) / len(draws))
+                    xs = [beta * r for r in reward]
+                    top = max(xs)
+                    return top + math.log(sum(math.exp(x - top) for x in xs))
+                xs = [beta * reward[b] for b in is_actions]
+                top = max(xs)
+                return (
+                    math.log(n_actions)
+                    + top
+                    + math.log(sum(math.exp(x - top) for x in xs) / len(xs))
+                )
 
             eta = demos.expert_features[s]
             if cls is MEIRLDet:
@@ -262,3 +270,32 @@ def test_log_partition_is_stable_for_large_exponents():
     assert np.all(np.isfinite(prob))
     value, _ = mm.log_partition(np.array([-2.0]), rewards, np.zeros(4))
     assert value[0] == pytest.approx(10.0 + math.log1p(math.exp(-10.0)), rel=1e-12)
+
+
+@pytest.mark.parametrize("log_z", ["importance", "exact"])
+def test_em_objective_stays_exact_for_huge_exponents(log_z):
+    """beta * R far beyond exp's range: the per-trial max-shift fallback gives the direct
+    value, and the other trials of the batch are untouched by it."""
+    rng = np.random.default_rng(2)
+    mdp = tiny_mdp(rng)
+    demos = tiny_demos(mdp, rng)
+    algo = MEIRLEM()
+    batch, index, is_actions, eps = make_batch(mdp, demos, algo, log_z, rng)
+    params = random_params(algo, 2, 3, 4, 3, rng)
+    before, _ = algo.objective_and_gradient(params, batch)
+    params["theta"][1] *= 400.0
+    params["alpha"][1] *= 30.0
+    value, grad = algo.objective_and_gradient(params, batch)
+    assert np.all(np.isfinite(value)) and all(np.all(np.isfinite(g)) for g in grad.values())
+    assert value[0] == before[0] and value[2] == before[2]
+    expected = direct_objective(
+        MEIRLEM,
+        mdp,
+        demos,
+        index[1],
+        {k: v[1] for k, v in params.items()},
+        is_actions[1],
+        eps[1],
+        log_z,
+    )
+    assert value[1] == pytest.approx(expected, rel=1e-10)

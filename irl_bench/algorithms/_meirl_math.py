@@ -372,15 +372,17 @@ _FAST_EXPONENT_LIMIT = 600.0
 
 
 def _em_exponentials(
-    beta: FloatArray, r: FloatArray, log_w: FloatArray
+    beta: FloatArray, beta_sum: FloatArray, beta_bound: FloatArray, r: FloatArray,
+    log_w: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``e[j, i, t, a, b] = w_a exp(beta_b R_a - shift_b)``/``w_a`` and ``shift[j, i, t, b]``.
+    """``e[j, i, t, a, b] = exp(beta_b R_a - shift_b)``, ``sum_b shift_b`` and ``w`` ``[J, A]``.
 
-    Returns ``e`` (without the weights), ``shift`` and the weights ``w`` ``[J, A]``.
-    The shift is ``beta_b * (R_max + R_min) / 2`` over the drawn actions (one pass over
-    the big array instead of a max and a subtraction); a trial whose exponents could
-    overflow that way falls back to the exact max-shift, row by row, so a trial's result
-    never depends on the others.
+    ``beta_sum`` ``[J, m, T]`` is ``sum_b beta_b`` and ``beta_bound`` ``[J, m, T]`` bounds
+    ``|beta_b|``.  The shift is ``beta_b * (R_max + R_min) / 2`` over the drawn actions (one
+    pass over the big array instead of a max and a subtraction; its sum over ``b`` is
+    ``beta_sum`` times the mid-range).  A trial whose exponents could overflow that way
+    falls back to the exact max-shift, row by row, so a trial's result never depends on
+    the others.
     """
     supported = np.isfinite(log_w)[:, None, None, :]  # [J, 1, 1, A]
     if supported.all():
@@ -393,12 +395,12 @@ def _em_exponentials(
     r_centred = r - r_mid[..., None]  # [J, m, T, A]
     if not supported.all():
         r_centred = np.where(supported, r_centred, 0.0)
-    e = np.multiply(
-        beta[:, :, :, None, :], r_centred[..., None], out=_buffer("e", (*r.shape, beta.shape[-1]))
+    # outer products beta_b * Rc_a; einsum writes them faster than a broadcast multiply
+    e = np.einsum(
+        "jitb,jita->jitab", beta, r_centred, out=_buffer("e", (*r.shape, beta.shape[-1]))
     )  # [J, m, T, A, B]
-    shift = np.multiply(beta, r_mid[..., None], out=_buffer("shift", beta.shape))  # [J, m, T, B]
-    beta_abs = np.maximum(beta.max(axis=(1, 2, 3)), -beta.min(axis=(1, 2, 3)))
-    reach = beta_abs * 0.5 * (r_hi - r_lo).max(axis=(1, 2))  # [J]
+    shift_sum = beta_sum * r_mid  # [J, m, T]
+    reach = (beta_bound * (r_hi - r_lo)).max(axis=(1, 2)) * 0.5  # [J]
     risky = ~(reach <= _FAST_EXPONENT_LIMIT)
     if risky.any():
         rows = np.flatnonzero(risky)
@@ -406,9 +408,9 @@ def _em_exponentials(
         x = beta[rows][:, :, :, None, :] * r_safe[..., None]
         top = x.max(axis=3)
         e[rows] = x - top[:, :, :, None, :]
-        shift[rows] = top
+        shift_sum[rows] = top.sum(axis=-1)
     np.exp(e, out=e)
-    return e, shift, np.exp(log_w)
+    return e, shift_sum, np.exp(log_w)
 
 
 def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArray) -> FloatArray:
@@ -438,9 +440,16 @@ def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArr
     var = s2 + phi[:, :, 1:2]
     sd = np.sqrt(var)
     offset = s2 * r_taken + phi[:, :, 0:1]  # mean - mu, [J, m, T]
+    mean = mu + offset  # mean of q, [J, m, T]
     beta = np.multiply(sd[..., None], eps[:, None], out=_buffer("beta", (*mu.shape, n_draws)))
-    beta += (mu + offset)[..., None]  # [J, m, T, B]
-    e, shift, w = _em_exponentials(beta, r, batch.log_weights)
+    beta += mean[..., None]  # [J, m, T, B]
+    # moments over b of dev_b = beta_b - mu = offset + sd eps_b
+    dev1 = n_draws * offset + sd * e1
+    dev2 = n_draws * offset**2 + 2.0 * offset * sd * e1 + var * e2
+    dev_eps = offset * e1 + sd * e2
+    beta1 = n_draws * mu + dev1
+    bound = np.abs(mean) + sd * np.abs(eps).max(axis=-1)[:, None, :]  # >= |beta_b|
+    e, shift_sum, w = _em_exponentials(beta, beta1, bound, r, batch.log_weights)
     # [w_a ; w_a R_a] @ e  ->  Z_b and sum_a w_a R_a e_ab
     weights = np.empty((*r.shape[:3], 2, r.shape[3]))
     weights[..., 0, :] = w[:, None, None, :]
@@ -450,16 +459,11 @@ def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArr
     inv_total = np.divide(1.0, total, out=_buffer("inv_total", beta.shape))
     r_bar = np.multiply(sums[..., 1, :], inv_total, out=_buffer("r_bar", beta.shape))
     log_total = np.log(total, out=_buffer("log_total", beta.shape))
-    log_z_sum = log_total.sum(axis=-1) + shift.sum(axis=-1)  # sum_b log Z_b, [J, m, T]
+    log_z_sum = log_total.sum(axis=-1) + shift_sum  # sum_b log Z_b, [J, m, T]
     # sum_b Rbar_b and sum_b Rbar_b eps_b in one product
     rb = np.matmul(r_bar[..., None, :], batch.eps_basis[:, None])[..., 0, :]  # [J, m, T, 2]
     rb1, rb_eps = rb[..., 0], rb[..., 1]
     inv_s2 = 1.0 / s2
-    # moments of dev_b = beta_b - mu = offset + sd eps_b
-    dev1 = n_draws * offset + sd * e1
-    dev2 = n_draws * offset**2 + 2.0 * offset * sd * e1 + var * e2
-    dev_eps = offset * e1 + sd * e2
-    beta1 = n_draws * mu + dev1
     term = (
         0.5 * n_draws * np.log(var * inv_s2)
         - 0.5 * inv_s2 * dev2
@@ -481,7 +485,7 @@ def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArr
     # theta: (1/B) sum_b [beta_b (F_at - sum_a p_ab F_a) + D_b s2 F_at]
     weight_taken = (beta1 + s2 * d1) / n_draws  # [J, m, T]
     np.multiply(beta, inv_total, out=beta)
-    expected = np.matmul(e, beta[..., None])[..., 0] * (w[:, None, None, :] / n_draws)
+    expected = np.einsum("jitab,jitb->jita", e, beta) * (w[:, None, None, :] / n_draws)
     g["theta"][...] = _theta_gradient(batch, batch.taken * weight_taken[..., None] - expected)
     return objective
 
