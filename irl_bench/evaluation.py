@@ -250,7 +250,9 @@ class Evaluator:
         if not np.all(np.isfinite(rewards)):
             bad = int(np.flatnonzero(~np.isfinite(rewards).all(axis=1))[0])
             raise ValueError(f"estimate {bad} has a non-finite reward; cannot plan on it")
-        policies = greedy_policies(self.mdp, rewards)  # pi_hat[k, s]
+        # Identical estimates (the oracle's trials) are planned once.
+        unique, inverse = np.unique(rewards, axis=0, return_inverse=True)
+        policies = greedy_policies(self.mdp, unique)[inverse.reshape(-1)]  # pi_hat[k, s]
         totals, j_hat = self.policy_scores(policies)
         spread = self.j_star - self.j_uniform
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -1,0 +1,50 @@
+"""The PPO cross-check: the reward wrapper, the one-hot observations, and PPO's reach."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from irl_bench import TabularMDP
+from irl_bench.envs import GridWorldEnv
+from irl_bench.evaluation import Evaluator
+from irl_bench.ppo import EstimatedReward, OneHotObservation, cross_check
+
+
+def test_estimated_reward_is_the_arrival_states(grid140: TabularMDP, rng) -> None:
+    estimate = rng.standard_normal(grid140.n_states)
+    env = OneHotObservation(EstimatedReward(GridWorldEnv(mdp=grid140), estimate))
+    obs, _ = env.reset(seed=4)
+    assert obs.shape == (256,) and obs.dtype == np.float32 and obs.sum() == 1.0
+    assert env.observation_space.contains(obs)
+    for _ in range(60):
+        obs, reward, terminated, truncated, info = env.step(int(rng.integers(4)))
+        state = int(np.argmax(obs))
+        assert reward == estimate[state]
+        assert info["true_reward"] == grid140.reward[state]
+        assert not terminated
+        if truncated:
+            obs, _ = env.reset()
+    with pytest.raises(ValueError, match="shape"):
+        EstimatedReward(GridWorldEnv(mdp=grid140), np.zeros(3))
+
+
+@pytest.mark.slow
+def test_ppo_on_the_true_reward_nearly_reaches_the_optimum(grid140: TabularMDP) -> None:
+    """Measured (PPO seeds 0, 1, 2; 50,000 steps; about 30-60 s each on 2 cores): normalized
+    return 0.92, 0.84, 0.89, i.e. 97%, 94%, 96% of J(pi*).  Stated bar: 0.8 normalized."""
+    ev = Evaluator(grid140, np.arange(10))
+    check = cross_check(
+        grid140,
+        grid140.reward,
+        algo="true-theta",
+        trial=0,
+        vi_expected_return=ev.j_star,
+        steps=50_000,
+        seed=0,
+        n_episodes=200,
+    )
+    normalized = (check.ppo_exact_return - ev.j_uniform) / (ev.j_star - ev.j_uniform)
+    assert normalized >= 0.8, normalized
+    assert check.ppo_exact_return <= ev.j_star + 1e-9
+    assert abs(check.ppo_return - check.ppo_exact_return) < 4 * check.ppo_return_se

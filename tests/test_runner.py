@@ -1,0 +1,174 @@
+"""The run executor: the paper's protocol, stable seeding, rows as trials finish, summaries."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from irl_bench.algorithms import IRLAlgorithm, RewardEstimate, register, unregister
+from irl_bench.results import RESULT_COLUMNS, append_rows, read_results
+from irl_bench.runner import (
+    BASELINES,
+    RunSpec,
+    RunSpecError,
+    execute_run,
+    prepare,
+    summarise,
+)
+
+VOLATILE = ("fit_seconds", "timestamp", "git_sha")
+SMALL = {"env": "Grid16-seed140", "n_demos": 8, "trials": 3, "seed": 5}
+
+
+def _stable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in row.items() if k not in VOLATILE} for row in rows]
+
+
+@pytest.fixture(scope="module")
+def det_rows() -> list[dict[str, Any]]:
+    return execute_run(RunSpec(algos=("meirl-det",), **SMALL))
+
+
+def test_protocol_rows(det_rows: list[dict[str, Any]]) -> None:
+    assert [r["algo"] for r in det_rows] == [a for a in (*BASELINES, "meirl-det") for _ in range(3)]
+    assert all(list(r) == list(RESULT_COLUMNS) for r in det_rows)
+    assert [r["trial"] for r in det_rows] == [0, 1, 2] * 3
+    config = [json.loads(r["config"]) for r in det_rows]
+    starts = config[0]["run"]["start_states"]
+    assert len(starts) == 10 and all(0 <= s < 256 for s in starts)
+    assert all(c["run"]["start_states"] == starts for c in config)
+    init = {c["algo"].get("init_seed") for c in config if c["algo"]}
+    assert len(init) == 1 and None not in init  # one shared initialisation
+    true = [r for r in det_rows if r["algo"] == "true-theta"]
+    assert all(r["normalized_return"] == 1.0 and r["regret"] == 0.0 for r in true)
+    random = [json.loads(r["theta"]) for r in det_rows if r["algo"] == "random-theta"]
+    assert random[0] != random[1]  # redrawn per trial
+    det = [json.loads(r["reward"]) for r in det_rows if r["algo"] == "meirl-det"]
+    assert len(det[0]) == 256 and det[0] != det[1]  # trials differ by optimiser randomness
+    row = det_rows[0]
+    assert (row["env_id"], row["layout_seed"], row["n_demos"], row["seed"]) == (
+        "irl_bench/Grid16-seed140-v0",
+        140,
+        8,
+        5,
+    )
+
+
+def test_same_spec_same_rows_in_another_process(det_rows: list[dict[str, Any]]) -> None:
+    again = execute_run(RunSpec(algos=("meirl-det",), **SMALL))
+    assert _stable(again) == _stable(det_rows)
+    code = (
+        "import json; from irl_bench.runner import RunSpec, execute_run; "
+        f"print(json.dumps(execute_run(RunSpec(algos=('meirl-det',), **{SMALL!r}))))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert _stable(json.loads(out.stdout)) == _stable(det_rows)
+
+
+def test_adding_an_algorithm_leaves_the_others_unchanged(det_rows: list[dict[str, Any]]) -> None:
+    both = execute_run(RunSpec(algos=("meirl-unif", "meirl-det"), **SMALL))
+    assert _stable([r for r in both if r["algo"] != "meirl-unif"]) == _stable(det_rows)
+    other_seed = execute_run(RunSpec(algos=(), **dict(SMALL, seed=6)))
+    assert other_seed[3]["reward"] != det_rows[3]["reward"]
+
+
+def test_rows_are_handed_over_as_each_estimator_finishes(tmp_path: Path) -> None:
+    class Broken(IRLAlgorithm):
+        name = "broken-test-algo"
+        description = "raises, to interrupt a run"
+
+        def fit(self, mdp, demos, *, rng) -> RewardEstimate:  # type: ignore[no-untyped-def]
+            raise RuntimeError("boom")
+
+    register(Broken)
+    path = tmp_path / "runs.csv"
+    batches: list[int] = []
+    done: list[int] = []
+
+    def on_rows(rows: list[dict[str, Any]]) -> None:
+        batches.append(len(rows))
+        append_rows(path, rows)
+
+    try:
+        with pytest.raises(RuntimeError, match="boom"):
+            execute_run(
+                RunSpec(algos=("broken-test-algo",), **SMALL), on_rows=on_rows, progress=done.append
+            )
+    finally:
+        unregister("broken-test-algo")
+    assert batches == [3, 3] and done == [3, 3]
+    assert list(read_results(path)["algo"]) == ["true-theta"] * 3 + ["random-theta"] * 3
+
+
+def test_spec_validation(tmp_path: Path) -> None:
+    bad: list[dict[str, Any]] = [
+        {"n_demos": 0},
+        {"sigma2": 0.0},
+        {"sigma2": -1.0},
+        {"omega": -0.01},
+        {"trials": 0},
+        {"seed": -1},
+        {"n_demos": 2.5},
+        {"sigma2": float("nan")},
+        {"policy": "greedy"},
+        {"sigma2": "0.1"},
+    ]
+    for fields in bad:
+        with pytest.raises(RunSpecError):
+            RunSpec(**{**SMALL, "algos": ("meirl-em",), **fields})
+    with pytest.raises(RunSpecError, match="did you mean 'meirl-em'"):
+        prepare(RunSpec(algos=("meirl-emm",), **SMALL))
+    with pytest.raises(RunSpecError, match="unknown environment"):
+        prepare(RunSpec(algos=(), **dict(SMALL, env="Grid17-seed1")))
+    with pytest.raises(RunSpecError, match="no config field"):
+        prepare(RunSpec(algos=("meirl-em",), configs={"meirl-em": {"nope": 1}}, **SMALL))
+    with pytest.raises(RunSpecError, match="cannot read|demos"):
+        prepare(RunSpec(algos=(), demos_path=str(tmp_path / "missing.npz"), **SMALL))
+
+
+def test_config_overrides_reach_the_algorithm() -> None:
+    spec = RunSpec(
+        algos=("meirl-em",), configs={"meirl-em": {"log_z": "exact", "n_eps": 7}}, **SMALL
+    )
+    prepared = prepare(spec)
+    config = prepared.algorithms["meirl-em"].config
+    assert (config.log_z, config.n_eps, config.init_seed) == ("exact", 7, prepared.init_seed)
+
+
+def test_run_id_is_stable_and_distinguishes_data() -> None:
+    a = RunSpec(algos=("meirl-em",), **SMALL)
+    assert a.id == RunSpec(algos=("meirl-det",), **SMALL).id
+    assert a.id != RunSpec(algos=("meirl-em",), **dict(SMALL, n_demos=9)).id
+    assert RunSpec(algos=(), run_id="mine", **SMALL).id == "mine"
+
+
+def test_summarise_by_hand() -> None:
+    rows = [
+        {"algo": "b", **{m: 1.0 for m in ("paper_total", "expected_return")}},
+        {"algo": "a", "paper_total": 2.0, "expected_return": 0.0},
+        {"algo": "a", "paper_total": 4.0, "expected_return": 0.0},
+        {"algo": "a", "paper_total": 9.0, "expected_return": 0.0},
+    ]
+    for row in rows:
+        for metric in (
+            "normalized_return",
+            "regret",
+            "policy_agreement",
+            "epic",
+            "reward_corr",
+            "fit_seconds",
+        ):
+            row.setdefault(metric, 0.0)
+    table = summarise(pd.DataFrame(rows))
+    assert list(table.index) == ["b", "a"]
+    assert table.loc["a", "n"] == 3 and table.loc["a", "paper_total"] == pytest.approx(5.0)
+    # sd of (2, 4, 9) = sqrt(13), so 2 se = 2 sqrt(13 / 3)
+    assert table.loc["a", "paper_total_2se"] == pytest.approx(2 * np.sqrt(13 / 3))
+    assert np.isnan(table.loc["b", "paper_total_2se"])
