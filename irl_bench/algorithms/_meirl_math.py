@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
+from collections.abc import Callable
 
 import numpy as np
 
@@ -372,7 +373,10 @@ _FAST_EXPONENT_LIMIT = 600.0
 
 
 def _em_exponentials(
-    beta: FloatArray, beta_sum: FloatArray, beta_bound: FloatArray, r: FloatArray,
+    beta: FloatArray,
+    beta_sum: FloatArray,
+    beta_bound: FloatArray,
+    r: FloatArray,
     log_w: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``e[j, i, t, a, b] = exp(beta_b R_a - shift_b)``, ``sum_b shift_b`` and ``w`` ``[J, A]``.
@@ -505,8 +509,12 @@ class OptimiserTrace:
     """``[J, K*N]`` objective of each update's data point at ``y``, in update order."""
 
 
+ObjectiveFn = Callable[[Layout, FloatArray, Batch, FloatArray], FloatArray]
+UpdateHook = Callable[[int, FloatArray, FloatArray, FloatArray], None]
+
+
 def accelerated_ascent(
-    objective_fn,
+    objective_fn: ObjectiveFn,
     layout: Layout,
     x0: FloatArray,
     data: DataTensors,
@@ -518,7 +526,7 @@ def accelerated_ascent(
     step_decay: float,
     restart: bool,
     project_step: bool,
-    on_update=None,
+    on_update: UpdateHook | None = None,
 ) -> OptimiserTrace:
     """Projected stochastic gradient ascent with Nesterov extrapolation (SPEC section 3).
 

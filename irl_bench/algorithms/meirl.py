@@ -101,7 +101,7 @@ class MEIRLEMConfig(_CommonConfig):
             raise ValueError(f"n_eps must be at least 1; got {self.n_eps}")
 
 
-UpdateHook = Callable[[int, FloatArray, FloatArray, FloatArray], None]
+UpdateHook = mm.UpdateHook
 
 
 class _MEIRL(IRLAlgorithm):
