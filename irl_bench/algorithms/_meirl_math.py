@@ -134,9 +134,15 @@ def gather(
     log_weights: FloatArray,
     eps: FloatArray | None = None,
     basis: FloatArray | None = None,
+    reuse: Batch | None = None,
 ) -> Batch:
     """The batch of data points ``index[j]`` (one per trial); ``basis`` is
-    ``eps_basis(eps)``, computed here when not given."""
+    ``eps_basis(eps)``, computed here when not given.  ``reuse``: a batch of the same
+    shapes whose arrays are overwritten (the optimiser gathers into one set of arrays)."""
+    if reuse is not None:
+        for name in ("features", "taken", "expert_features", "constant"):
+            np.take(getattr(data, name), index, axis=0, out=getattr(reuse, name))
+        return reuse
     return Batch(
         features=data.features[index],
         taken=data.taken[index],
@@ -558,9 +564,9 @@ def accelerated_ascent(
     best = x0.copy()
     best_f = np.full(n_trials, -np.inf)
     trace = np.empty((n_trials, n_updates))
-    basis = eps_basis(eps)
+    batch = gather(data, order[:, 0], log_w, eps)
     for k in range(n_updates):
-        batch = gather(data, order[:, k], log_w, eps, basis)
+        batch = gather(data, order[:, k], log_w, eps, batch.eps_basis, reuse=batch)
         f = objective_fn(layout, y, batch, grad)
         trace[:, k] = f
         better = f > best_f
