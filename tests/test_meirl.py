@@ -314,3 +314,18 @@ def test_det_recovers_the_greedy_policy_from_boltzmann_data(seed):
     baseline = np.mean([greedy_agreement(mdp, random.standard_normal(9)) for _ in range(8)])
     assert min(shares) >= RECOVERY_THRESHOLD[seed], (shares, baseline)
     assert np.mean(shares) > baseline + 0.2
+
+
+@pytest.mark.parametrize("cls", ALGORITHMS)
+def test_vectorised_equals_single_at_paper_sizes(cls):
+    """Paper defaults (K = 5, M = 20, B = 50, T = 20) on 30 data points, 3 trials."""
+    mdp = make_mdp("Grid16-seed140")
+    demos = generate_demonstrations(mdp, "myopic", 30, rng=np.random.default_rng(7))
+    algo = cls()
+    rngs = [np.random.default_rng([7, j]) for j in range(3)]
+    together = algo.fit_trials(mdp, demos, rngs)
+    for j, est in enumerate(together):
+        alone = algo.fit(mdp, demos, rng=np.random.default_rng([7, j]))
+        np.testing.assert_array_equal(est.objective, alone.objective)
+        np.testing.assert_array_equal(est.theta, alone.theta)
+        assert est.n_updates == 5 * 30
