@@ -19,6 +19,23 @@ Random draws, in this fixed order:
    actions (drawn in ``exact`` mode too, so both modes see the same later draws).
 3. EM only: ``eps`` ``[B, T]`` standard normals, shared by all experts and data points.
 4. ``K`` permutations of the ``N`` data points, one per epoch.
+
+Readings of SPEC section 3 where it leaves room (the paper's Algorithm 1 differs in places;
+SPEC wins):
+
+- The objective of a data point includes ``sum_i log rho(s_{i,1})`` and the transition
+  log-probabilities; the adaptive restart and the best-iterate choice compare these full
+  values, as the published code did.
+- Restart compares this update's objective (at ``y``, on this data point) with the previous
+  update's, strictly (``<``); none at the first update.  The best iterate is the first
+  ``y`` of strictly highest objective.
+- Each block (theta, alpha, beta, sigma2, phi) of the gradient is divided by its own
+  L2/Frobenius norm; a block whose gradient is exactly zero is left at zero.
+- Det and EM project both ``x_new`` and the extrapolated ``y``; Unif projects only the
+  extrapolated ``y``, and a restart sets ``y = x_new`` unprojected.
+- The EM draws ``eps`` are one ``[B, T]`` array per fit shared by the experts (the
+  published code drew one per expert); the ELBO gradient is the exact total derivative
+  through the reparameterisation, theta's path through the mean of ``q`` included.
 """
 
 from __future__ import annotations
