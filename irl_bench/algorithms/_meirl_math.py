@@ -119,6 +119,8 @@ class Batch:
     """``[J, T, B]`` standard-normal draws of MEIRL-EM (shared by experts and data points)."""
     eps_basis: FloatArray | None = None
     """``[J, T, B, 2]`` ``(1, eps)``, so that sums over draws are matrix products."""
+    eps_stats: FloatArray | None = None
+    """``[3, J, 1, T]`` ``sum_b eps``, ``sum_b eps^2`` and ``max_b |eps|`` (fixed per fit)."""
 
 
 def eps_basis(eps: FloatArray | None) -> FloatArray | None:
@@ -143,6 +145,10 @@ def gather(
         for name in ("features", "taken", "expert_features", "constant"):
             np.take(getattr(data, name), index, axis=0, out=getattr(reuse, name))
         return reuse
+    stats = None
+    if eps is not None:
+        stats = np.stack([eps.sum(axis=-1), (eps * eps).sum(axis=-1), np.abs(eps).max(axis=-1)])
+        stats = stats[:, :, None, :]
     return Batch(
         features=data.features[index],
         taken=data.taken[index],
@@ -151,6 +157,7 @@ def gather(
         log_weights=log_weights,
         eps=eps,
         eps_basis=eps_basis(eps) if basis is None else basis,
+        eps_stats=stats,
     )
 
 
@@ -442,8 +449,7 @@ def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArr
     eps = batch.eps  # [J, T, B]
     n_draws = eps.shape[-1]
     horizon = eps.shape[1]
-    e1 = eps.sum(axis=-1)[:, None, :]  # sum_b eps, [J, 1, T]
-    e2 = np.einsum("jtb,jtb->jt", eps, eps)[:, None, :]  # sum_b eps^2
+    e1, e2, eps_max = batch.eps_stats  # sum_b eps, sum_b eps^2, max_b |eps|: [J, 1, T]
     r, r_taken = _rewards(batch, theta)  # [J, m, T, A], [J, m, T]
     mu = np.matmul(batch.expert_features, alpha[..., None])[..., 0]  # [J, m, T]
     s2 = sigma2[:, :, None]  # [J, m, 1]
@@ -458,7 +464,7 @@ def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArr
     dev2 = n_draws * offset**2 + 2.0 * offset * sd * e1 + var * e2
     dev_eps = offset * e1 + sd * e2
     beta1 = n_draws * mu + dev1
-    bound = np.abs(mean) + sd * np.abs(eps).max(axis=-1)[:, None, :]  # >= |beta_b|
+    bound = np.abs(mean) + sd * eps_max  # >= |beta_b|
     e, shift_sum, w = _em_exponentials(beta, beta1, bound, r, batch.log_weights)
     # [w_a ; w_a R_a] @ e  ->  Z_b and sum_a w_a R_a e_ab
     weights = np.empty((*r.shape[:3], 2, r.shape[3]))
