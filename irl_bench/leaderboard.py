@@ -315,8 +315,11 @@ def published_summary(published: pd.DataFrame | None = None) -> pd.DataFrame:
     return pd.DataFrame.from_records(records)
 
 
-def reproduction(summary: pd.DataFrame, protocol: str) -> pd.DataFrame:
-    """Our means beside the published ones for every group both have."""
+def reproduction(
+    summary: pd.DataFrame, protocol: str, runs: pd.DataFrame | None = None
+) -> pd.DataFrame:
+    """Our means beside the published ones for every group both have; with ``runs``
+    (:func:`run_means`) also the seed-paired comparison."""
     ours = summary[summary["protocol"] == protocol]
     published = published_summary()
     groups = set(zip(ours["setting"], ours["data_policy"], strict=True))
@@ -341,7 +344,33 @@ def reproduction(summary: pd.DataFrame, protocol: str) -> pd.DataFrame:
     table["difference"] = table["mean_ours"] - table["mean_published"]
     table["tolerance"] = 2.0 * np.sqrt(table["se_ours"] ** 2 + table["se_published"] ** 2)
     table["within"] = table["difference"].abs() <= table["tolerance"]
+    if runs is not None:
+        paired = _paired_differences(runs[runs["protocol"] == protocol])
+        table = table.merge(paired, on=["setting", "data_policy", "algo"], how="left")
     return _sorted(table.assign(protocol=protocol)).drop(columns="protocol")
+
+
+def _paired_differences(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per group, the difference of means paired by layout seed (the published runs and
+    ours share the ten layouts, so between-layout variance cancels): mean and 2 s.e. of
+    ``ours_s - published_s`` over the seeds both have."""
+    ours = runs.groupby(["setting", "data_policy", "algo", "layout_seed"])["paper_total"].mean()
+    published = (
+        published_runs().groupby(["setting", "data_policy", "algo", "layout_seed"])["mean"].mean()
+    )
+    both = pd.concat({"ours": ours, "published": published}, axis=1, join="inner").reset_index()
+    both["d"] = both["ours"] - both["published"]
+    records = []
+    for (setting, data, algo), group in both.groupby(["setting", "data_policy", "algo"]):
+        mean, se2 = _mean_se2(group["d"].to_numpy())
+        records.append((setting, data, algo, len(group), se2, abs(mean) <= se2))
+    # all: per seed, the mean difference over its groups.
+    per_seed = both.groupby(["algo", "layout_seed"])["d"].mean().reset_index()
+    for algo, group in per_seed.groupby("algo"):
+        mean, se2 = _mean_se2(group["d"].to_numpy())
+        records.append((ALL, ALL, algo, len(group), se2, abs(mean) <= se2))
+    columns = ["setting", "data_policy", "algo", "n_paired", "paired_se2", "within_paired"]
+    return pd.DataFrame.from_records(records, columns=columns)
 
 
 # --------------------------------------------------------------------------- writing
@@ -381,7 +410,7 @@ def write_leaderboard(
     written.append(summary_path)
 
     protocol = _main_protocol(summary)
-    repro = reproduction(summary, protocol) if protocol is not None else None
+    repro = reproduction(summary, protocol, run_means(rows)) if protocol is not None else None
     if repro is not None and repro.empty:
         repro = None
     if repro is not None:
@@ -646,6 +675,7 @@ def _protocol_section(summary: pd.DataFrame, protocol: str) -> list[str]:
 
 def _reproduction_section(repro: pd.DataFrame, protocol: str | None) -> list[str]:
     inside = int(repro["within"].sum())
+    paired = "within_paired" in repro.columns
     parts = [
         "",
         f"## Reproduction of the published results ({protocol})",
@@ -661,7 +691,15 @@ def _reproduction_section(repro: pd.DataFrame, protocol: str | None) -> list[str
         "`within` means |difference| <= 2 sqrt(se_ours^2 + se_published^2).",
         "",
         f"{inside} of {len(repro)} comparisons lie within the combined uncertainty. "
-        "All figures are in `reproduction.csv`.",
+        + (
+            "Because both studies use the same ten layouts, most of that uncertainty is "
+            "between-layout spread; the sharper test pairs the two by layout seed: "
+            "`paired` means |difference| <= 2 s.e. of the per-seed differences "
+            f"({int(repro['within_paired'].fillna(False).astype(bool).sum())} of {len(repro)}). "
+            if paired
+            else ""
+        )
+        + "All figures are in `reproduction.csv`.",
         "",
     ]
     body = []
@@ -677,6 +715,14 @@ def _reproduction_section(repro: pd.DataFrame, protocol: str | None) -> list[str
                 _fmt(record.tolerance),
                 "yes" if record.within else "**no**",
             ]
+            + (
+                [
+                    _fmt(record.paired_se2),
+                    "yes" if bool(record.within_paired) else "**no**",
+                ]
+                if paired
+                else []
+            )
         )
     parts.append(
         _markdown(
@@ -689,7 +735,8 @@ def _reproduction_section(repro: pd.DataFrame, protocol: str | None) -> list[str
                 "difference",
                 "2·se combined",
                 "within",
-            ],
+            ]
+            + (["2·se paired", "paired"] if paired else []),
             body,
         )
     )
