@@ -153,6 +153,12 @@ def test_reproduction_against_published_by_hand(tmp_path):
     tolerance = 2 * math.sqrt(se_ours**2 + se_published**2)
     assert row["tolerance"] == pytest.approx(tolerance)
     assert bool(row["within"]) == (abs(row["difference"]) <= tolerance)
+    # Paired by layout seed: ours minus the published seed mean, for seeds 20, 40, 60.
+    ours = pd.Series([1205.0, 1305.0, 1405.0], index=[20, 40, 60])
+    d = ours - per_seed.loc[[20, 40, 60]]
+    assert row["n_paired"] == 3
+    assert row["paired_se2"] == pytest.approx(2 * d.std(ddof=1) / math.sqrt(3))
+    assert bool(row["within_paired"]) == (abs(d.mean()) <= row["paired_se2"])
     assert not (tmp_path / "fig2a.png").exists()
 
 
