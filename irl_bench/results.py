@@ -31,6 +31,7 @@ import contextlib
 import csv
 import fcntl
 import functools
+import gzip
 import io
 import json
 import os
@@ -191,6 +192,11 @@ def check_appendable(path: str | os.PathLike[str]) -> Path:
     one needs a writable directory (or a creatable chain of them).
     """
     path = Path(path)
+    if path.suffix == ".gz":
+        raise ResultsError(
+            f"cannot append to the compressed results file {path}; gunzip it first or pass "
+            "another --results path"
+        )
     if path.exists():
         if not path.is_file():
             raise ResultsError(f"results path {path} is not a regular file")
@@ -221,6 +227,10 @@ def _create_with_header(path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        # mkstemp makes the file private (0600); give it the usual mode for the umask.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
         os.write(fd, HEADER_LINE.encode("ascii"))
         os.fsync(fd)
         os.close(fd)
@@ -276,7 +286,13 @@ def append_rows(path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]])
 
 
 def _valid_lines(path: Path) -> Iterator[str]:
-    data = path.read_bytes().decode("ascii", errors="replace")
+    raw = path.read_bytes()
+    if path.suffix == ".gz":  # a finished results file, compressed for the repository
+        try:
+            raw = gzip.decompress(raw)
+        except (OSError, EOFError) as error:
+            raise ResultsError(f"{path} is not a readable gzip file ({error})") from None
+    data = raw.decode("ascii", errors="replace")
     if not data:
         return
     lines = data.split("\n")

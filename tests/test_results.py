@@ -214,3 +214,31 @@ def test_writer_killed_at_a_random_moment(tmp_path: Path, rng) -> None:
     assert all(len(json.loads(r)) == 256 for r in frame["reward"])
     append_rows(path, [make_row(10**6, rng)])
     assert read_results(path)["trial"].iloc[-1] == 10**6
+
+
+def test_new_file_gets_the_umask_mode_not_a_private_one(tmp_path: Path, rng) -> None:
+    path = tmp_path / "runs.csv"
+    old = os.umask(0o022)
+    try:
+        append_rows(path, [make_row(0, rng)])
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644
+
+
+def test_gzipped_results_read_like_the_plain_file_and_refuse_appends(tmp_path: Path, rng) -> None:
+    import gzip
+
+    plain = tmp_path / "runs.csv"
+    append_rows(plain, [make_row(j, rng) for j in range(4)])
+    packed = tmp_path / "runs.csv.gz"
+    packed.write_bytes(gzip.compress(plain.read_bytes()))
+    a, b = read_results(plain), read_results(packed)
+    assert a.equals(b) and len(b) == 4
+    before = packed.read_bytes()
+    with pytest.raises(ResultsError, match="compressed"):
+        append_rows(packed, [make_row(9, rng)])
+    assert packed.read_bytes() == before
+    (tmp_path / "bad.csv.gz").write_bytes(b"not gzip at all")
+    with pytest.raises(ResultsError, match="gzip"):
+        read_results(tmp_path / "bad.csv.gz")
