@@ -429,9 +429,12 @@ def _ray_outcomes(
 
 
 def sweep_log_path(results: str | Path) -> Path:
-    """Sidecar file next to the results: one JSON line per sweep call (read by leaderboard)."""
+    """Sidecar file next to the results: one JSON line per sweep call (read by leaderboard).
+
+    A compressed copy (``runs.csv.gz``) shares the sidecar of its plain file."""
     results = Path(results)
-    return results.with_name(results.name + ".sweeps.jsonl")
+    name = results.name[: -len(".gz")] if results.name.endswith(".gz") else results.name
+    return results.with_name(name + ".sweeps.jsonl")
 
 
 def _log_sweep(results: Path, report: SweepReport) -> None:
