@@ -13,10 +13,11 @@ import dataclasses
 import functools
 import re
 import sys
-from importlib import resources
 from typing import Any
 
 import numpy as np
+
+from irl_bench._resources import data_files
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -192,7 +193,7 @@ def sparsify(transition: FloatArray) -> SparseTransition:
 @functools.cache
 def suite_config(suite: str = "grid16") -> dict[str, Any]:
     """The parsed environment suite definition ``envs/<suite>.toml``."""
-    path = resources.files("irl_bench.suites").joinpath(f"{suite}.toml")
+    path = data_files("irl_bench.suites").joinpath(f"{suite}.toml")
     if not path.is_file():
         raise MDPError(f"no environment suite named {suite!r} (looked for {path})")
     with path.open("rb") as handle:

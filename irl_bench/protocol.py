@@ -38,12 +38,13 @@ from __future__ import annotations
 import difflib
 import fnmatch
 import hashlib
-import importlib.resources
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from irl_bench._resources import data_files
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -191,7 +192,7 @@ class Protocol:
 
 def available_protocols() -> list[str]:
     """Names of the protocols shipped with the package."""
-    root = importlib.resources.files(PROTOCOL_PACKAGE)
+    root = data_files(PROTOCOL_PACKAGE)
     return sorted(
         entry.name[: -len(".toml")] for entry in root.iterdir() if entry.name.endswith(".toml")
     )
@@ -216,7 +217,7 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
                 f"unknown protocol '{text_name}'{hint} available: {', '.join(names)} "
                 "(or give the path of a .toml file)"
             )
-        resource = importlib.resources.files(PROTOCOL_PACKAGE) / f"{text_name}.toml"
+        resource = data_files(PROTOCOL_PACKAGE) / f"{text_name}.toml"
         text = resource.read_text(encoding="utf-8")
         source = f"{PROTOCOL_PACKAGE}/{text_name}.toml"
     try:
