@@ -153,7 +153,6 @@ BAD_GENERATE = [
     (["--seed", "-1"], "--seed must be non-negative"),
     (["--out", "{tmp}/missing/d.npz"], "directory {tmp}/missing does not exist"),
     (["--out", "{tmp}"], "is a directory"),
-    (["--plot", "{tmp}/nodir/"], "--plot directory {tmp}/nodir does not exist"),
     (["--plot", "{tmp}/nodir/prefix"], "directory {tmp}/nodir does not exist"),
     (["--policy", "greedy"], "invalid choice: 'greedy'"),
     (["--n", "ten"], "invalid int value: 'ten'"),
@@ -203,7 +202,7 @@ def test_bad_input_leaves_an_existing_file_alone(
         ("text", ["--show", "{tmp}/f.npz"], "not an .npz demonstrations file"),
         ("truncated", ["--show", "{tmp}/f.npz"], "truncated or foreign"),
         ("good", ["--show", "{tmp}/f.npz", "--env", "Grid16-seed140"], "do not combine"),
-        ("good", ["--show", "{tmp}/f.npz", "--plot", "{tmp}/no/"], "does not exist"),
+        ("good", ["--show", "{tmp}/f.npz", "--plot", "{tmp}/f.npz/"], "is a file"),
         (None, [], "give --env and --out"),
         (None, ["--env", "Grid16-seed140"], "give --env and --out"),
     ],
@@ -226,3 +225,40 @@ def test_bad_show_input_exits_2(
     assert code == 2
     assert message in err and err.count("\n") == 1
     assert out == ""
+
+
+def test_plot_into_a_new_directory_creates_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    figs = tmp_path / "figs" / "run1"
+    code, out, _ = run(
+        capsys,
+        "--env",
+        "Grid16-seed140",
+        "--n",
+        "3",
+        "--out",
+        str(tmp_path / "d.npz"),
+        "--plot",
+        f"{figs}/",
+    )
+    assert code == 0
+    assert sorted(p.name for p in figs.iterdir()) == [
+        "expert_competence.png",
+        "state_visitation.png",
+    ]
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file, not a directory")
+    code, _, err = run(
+        capsys,
+        "--env",
+        "Grid16-seed140",
+        "--n",
+        "3",
+        "--out",
+        str(tmp_path / "e.npz"),
+        "--plot",
+        f"{blocker}/sub/",
+    )
+    assert code == 2 and f"cannot create --plot directory {blocker}/sub" in err
+    assert not (tmp_path / "e.npz").exists()

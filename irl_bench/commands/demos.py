@@ -65,7 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--plot",
         metavar="PREFIX_OR_DIR",
         help="also write PNGs of the experts' mean beta and the state visitation: "
-        "into a directory (existing, or given with a trailing /) as "
+        "into a directory (an existing one, or a new one given with a trailing /) as "
         "expert_competence.png and state_visitation.png, otherwise as "
         "PREFIX_competence.png and PREFIX_visitation.png",
     )
@@ -87,8 +87,16 @@ def _writable_file(path: Path, what: str) -> None:
 def _plot_paths(target: str) -> tuple[Path, Path]:
     path = Path(target)
     if target.endswith(("/", os.sep)) or path.is_dir():
+        if path.exists() and not path.is_dir():
+            raise UsageError(f"--plot directory {path} is a file")
         if not path.is_dir():
-            raise UsageError(f"--plot directory {path} does not exist; create it first")
+            # A new directory (``--plot figs/``): created by _plot once every check passed.
+            ancestor = next(p for p in path.parents if p.exists())
+            if not ancestor.is_dir() or not os.access(ancestor, os.W_OK | os.X_OK):
+                raise UsageError(
+                    f"cannot create --plot directory {path}: {ancestor} is not a writable directory"
+                )
+            return (path / "expert_competence.png", path / "state_visitation.png")
         pair = (path / "expert_competence.png", path / "state_visitation.png")
     else:
         pair = (Path(f"{target}_competence.png"), Path(f"{target}_visitation.png"))
@@ -172,6 +180,8 @@ def _plot(demos: Demonstrations, paths: tuple[Path, Path]) -> None:
     if grid is None:
         raise UsageError(f"cannot plot: S={demos.n_states} states are not a known grid")
     alpha = np.asarray(demos.experts.get("alpha", []), dtype=np.float64)
+    for path in paths:
+        path.parent.mkdir(parents=True, exist_ok=True)
     written = []
     if alpha.ndim == 2 and alpha.shape[1] == demos.expert_features.shape[1]:
         written.append(
