@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from types import ModuleType
 
 #: sub-command name -> module; imported only when the command runs.
 COMMANDS: dict[str, str] = {
@@ -35,8 +36,8 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def _available_commands() -> dict[str, object]:
-    modules = {}
+def _available_commands() -> dict[str, ModuleType]:
+    modules: dict[str, ModuleType] = {}
     for name, module_name in COMMANDS.items():
         try:
             modules[name] = importlib.import_module(module_name)

@@ -163,13 +163,13 @@ class Demonstrations:
             experts = json.loads(json.dumps(self.experts, allow_nan=False))
         except (TypeError, ValueError) as error:
             raise DemonstrationError(f"experts must be JSON-able: {error}") from None
-        for name, array in (
+        for name, field_array in (
             ("states", states),
             ("actions", actions),
             ("expert_features", features),
         ):
-            array.flags.writeable = False
-            object.__setattr__(self, name, array)
+            field_array.flags.writeable = False
+            object.__setattr__(self, name, field_array)
         object.__setattr__(self, "experts", experts)
         object.__setattr__(self, "layout_seed", _optional_int("layout_seed", self.layout_seed))
         object.__setattr__(self, "data_seed", _optional_int("data_seed", self.data_seed))

@@ -10,7 +10,7 @@ evaluation use, so the simulator and the exact computations cannot drift apart.
 from __future__ import annotations
 
 import re
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -110,7 +110,8 @@ class GridWorldEnv(gymnasium.Env[int, int]):
     * v0: Initial release; layouts, dynamics and rewards as in DiGiovanni (2020).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+    # Not a ClassVar: gymnasium.Env declares metadata as an (overridable) instance attribute.
+    metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -136,8 +137,10 @@ class GridWorldEnv(gymnasium.Env[int, int]):
             )
         self.mdp = mdp
         self.render_mode = render_mode
-        self.observation_space = spaces.Discrete(mdp.n_states)
-        self.action_space = spaces.Discrete(mdp.n_actions)
+        # gymnasium types Discrete as Space[np.int64]; this env's states and actions are
+        # Python ints, which Discrete.contains accepts.
+        self.observation_space = spaces.Discrete(mdp.n_states)  # type: ignore[assignment]
+        self.action_space = spaces.Discrete(mdp.n_actions)  # type: ignore[assignment]
         # Successor lists: sampling a next state touches at most five entries.
         sparse = mdp.sparse_transition
         self._successors = sparse.successors  # [S, n]

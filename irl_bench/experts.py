@@ -28,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import weakref
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, SupportsFloat
 
 import gymnasium
 import numpy as np
@@ -156,7 +156,7 @@ class ExpertConfig:
         return {
             "centres": [list(c) for c in self.centres],
             "alpha": [list(a) for a in self.alpha],
-            "sigma2": list(self.sigma2),
+            "sigma2": self.sigma2_array.tolist(),  # __post_init__ made sigma2 a tuple of floats
             "omega": self.omega,
             "mu0": self.mu0,
         }
@@ -402,7 +402,7 @@ class ExpertRecorder(gymnasium.Wrapper):
         self.trajectories.append(([], []))
         return obs, info
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         states, actions = self.trajectories[-1]
@@ -440,7 +440,12 @@ def record_demonstrations(
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
     _check_sizes(n, horizon)
-    mdp = env.unwrapped.mdp
+    mdp = getattr(env.unwrapped, "mdp", None)
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(
+            "env must be an irl_bench environment (env.unwrapped.mdp a TabularMDP), e.g. "
+            f"gymnasium.make('irl_bench/Grid16-v0'); got {type(env.unwrapped).__name__}"
+        )
     config = experts if experts is not None else ExpertConfig()
     score, uses_beta = policy_scores(mdp, policy)
     eta = config.expert_features(mdp)

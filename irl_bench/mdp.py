@@ -13,9 +13,10 @@ import dataclasses
 import functools
 import re
 import sys
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
 from irl_bench._resources import data_files
 
@@ -171,7 +172,8 @@ class TabularMDP:
 def sparsify(transition: FloatArray) -> SparseTransition:
     """Successor-list form of a dense ``[S, A, S]`` tensor (exact, no threshold)."""
     n_states = transition.shape[0]
-    reachable = (transition > 0).any(axis=1)  # [S, S']
+    # numpy's stubs type any(axis=...) as "bool or array"; with an axis it is always an array.
+    reachable = cast("npt.NDArray[np.bool_]", (transition > 0).any(axis=1))  # [S, S']
     width = max(int(reachable.sum(axis=1).max()), 1)
     successors = np.repeat(np.arange(n_states)[:, None], width, axis=1)
     for s in range(n_states):

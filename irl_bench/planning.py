@@ -101,10 +101,10 @@ def boltzmann_policy(q: FloatArray, beta: float | FloatArray) -> FloatArray:
 def as_stochastic(policy: IntArray | FloatArray, n_actions: int) -> FloatArray:
     """``[..., S, A]`` action probabilities from a deterministic ``[..., S]`` policy
     (action indices) or a stochastic one (returned as is)."""
-    policy = np.asarray(policy)
-    if np.issubdtype(policy.dtype, np.integer):
-        return np.eye(n_actions)[policy]
-    return policy.astype(np.float64)
+    array = np.asarray(policy)
+    if np.issubdtype(array.dtype, np.integer):
+        return np.eye(n_actions)[array]
+    return array.astype(np.float64)
 
 
 def finite_horizon_values(

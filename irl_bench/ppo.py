@@ -113,10 +113,10 @@ def evaluate_true_return(
 
     env = make_env(mdp)
     env.reset(seed=seed)
-    returns, _ = evaluate_policy(
+    episode_returns, _ = evaluate_policy(
         model, env, n_eval_episodes=n_episodes, deterministic=True, return_episode_rewards=True
     )
-    returns = np.asarray(returns, dtype=np.float64)
+    returns = np.asarray(episode_returns, dtype=np.float64)
     return float(returns.mean()), float(returns.std(ddof=1) / np.sqrt(returns.size))
 
 

@@ -271,7 +271,7 @@ def parse_protocol(data: Mapping[str, Any], *, source: str = "<data>") -> Protoc
         setting_name = _required(raw, "name", str, at)
         if not setting_name or "/" in setting_name:
             raise ProtocolError(f"{at}: name {setting_name!r} must be non-empty without '/'")
-        values = dict(defaults)
+        setting_values = dict(defaults)
         demos_path = None
         setting_configs: dict[str, dict[str, Any]] = {}
         for key, value in raw.items():
@@ -282,14 +282,14 @@ def parse_protocol(data: Mapping[str, Any], *, source: str = "<data>") -> Protoc
             elif key == "configs":
                 setting_configs = _configs(value, f"{at} configs")
             else:
-                values[key] = _setting_value(key, value, at)
+                setting_values[key] = _setting_value(key, value, at)
         settings.append(
             Setting(
                 name=setting_name,
-                n_demos=int(values["n_demos"]),
-                omega=float(values["omega"]),
-                sigma2=float(values["sigma2"]),
-                mu0=float(values["mu0"]),
+                n_demos=int(setting_values["n_demos"]),
+                omega=float(setting_values["omega"]),
+                sigma2=float(setting_values["sigma2"]),
+                mu0=float(setting_values["mu0"]),
                 demos_path=demos_path,
                 configs=setting_configs,
             )

@@ -53,7 +53,8 @@ class RunSpecError(ValueError):
     """A run specification that cannot be executed; the message says what to change."""
 
 
-def _number(name: str, value: Any, *, integer: bool = False) -> float:
+def _number(name: str, value: Any, *, integer: bool = False) -> float | np.integer | np.floating:
+    """``value`` itself (a Python or NumPy number), once checked."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise RunSpecError(f"{name} must be a number; got {value!r}")
     if integer and int(value) != value:
@@ -209,7 +210,9 @@ class PreparedRun:
 
 
 def _config_json(config: Any) -> dict[str, Any]:
-    return dataclasses.asdict(config) if dataclasses.is_dataclass(config) else {}
+    if dataclasses.is_dataclass(config) and not isinstance(config, type):
+        return dataclasses.asdict(config)
+    return {}
 
 
 def build_algorithm(name: str, overrides: Mapping[str, Any], shared_init: int) -> IRLAlgorithm:

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
@@ -47,7 +48,7 @@ def _grid(values: FloatArray, grid_shape: tuple[int, int]) -> FloatArray:
     return np.asarray(values, dtype=np.float64).reshape(grid_shape)
 
 
-def _panels(n: int) -> tuple[Figure, list]:
+def _panels(n: int) -> tuple[Figure, list[Axes]]:
     cols = min(n, 5)
     rows = -(-n // cols)
     figure = Figure(figsize=(3.0 * cols + 1.0, 3.0 * rows + 0.6), layout="constrained")
@@ -79,8 +80,7 @@ def plot_expert_competence(
     low, high = float(mean_beta.min()), float(mean_beta.max())
     if high - low < 1e-12:
         low, high = low - 0.5, high + 0.5
-    image = None
-    for i, ax in enumerate(axes):
+    for i, ax in enumerate(axes):  # never empty, so `image` is bound for the colorbar
         image = ax.imshow(
             _grid(mean_beta[i], grid_shape),
             cmap="viridis",

@@ -237,9 +237,14 @@ class Layout:
     """How parameter blocks sit in a flat ``[J, P]`` array (one row per trial)."""
 
     blocks: tuple[Block, ...]
+    _spans: tuple[tuple[str, slice, tuple[int, ...]], ...] = dataclasses.field(
+        init=False, repr=False
+    )
+    """(name, columns of ``x``, block shape) per block; derived from ``blocks``."""
 
     def __post_init__(self) -> None:
-        spans, start = [], 0
+        spans: list[tuple[str, slice, tuple[int, ...]]] = []
+        start = 0
         for b in self.blocks:
             spans.append((b.name, slice(start, start + b.size), b.shape))
             start += b.size
@@ -446,10 +451,13 @@ def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArr
     v = layout.views(x)
     g = layout.views(grad_out)
     theta, alpha, sigma2, phi = v["theta"], v["alpha"], v["sigma2"], v["phi"]
-    eps = batch.eps  # [J, T, B]
+    eps, basis, stats = batch.eps, batch.eps_basis, batch.eps_stats
+    if eps is None or basis is None or stats is None:
+        raise ValueError("em_objective needs a batch gathered with MEIRL-EM draws (eps=...)")
+    # eps [J, T, B], basis [J, T, B, 2]
     n_draws = eps.shape[-1]
     horizon = eps.shape[1]
-    e1, e2, eps_max = batch.eps_stats  # sum_b eps, sum_b eps^2, max_b |eps|: [J, 1, T]
+    e1, e2, eps_max = stats  # sum_b eps, sum_b eps^2, max_b |eps|: [J, 1, T]
     r, r_taken = _rewards(batch, theta)  # [J, m, T, A], [J, m, T]
     mu = np.matmul(batch.expert_features, alpha[..., None])[..., 0]  # [J, m, T]
     s2 = sigma2[:, :, None]  # [J, m, 1]
@@ -477,7 +485,7 @@ def em_objective(layout: Layout, x: FloatArray, batch: Batch, grad_out: FloatArr
     log_total = np.log(total, out=_buffer("log_total", beta.shape))
     log_z_sum = log_total.sum(axis=-1) + shift_sum  # sum_b log Z_b, [J, m, T]
     # sum_b Rbar_b and sum_b Rbar_b eps_b in one product
-    rb = np.matmul(r_bar[..., None, :], batch.eps_basis[:, None])[..., 0, :]  # [J, m, T, 2]
+    rb = np.matmul(r_bar[..., None, :], basis[:, None])[..., 0, :]  # [J, m, T, 2]
     rb1, rb_eps = rb[..., 0], rb[..., 1]
     inv_s2 = 1.0 / s2
     term = (

@@ -69,7 +69,8 @@ class IRLAlgorithm(abc.ABC):
             raise TypeError(
                 f"{type(self).__name__} takes a {self.Config.__name__}; got {type(config).__name__}"
             )
-        self.config = config
+        # Any: each algorithm reads the fields of its own Config dataclass.
+        self.config: Any = config
 
     @abc.abstractmethod
     def fit(

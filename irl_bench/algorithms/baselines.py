@@ -25,7 +25,7 @@ class RandomTheta(IRLAlgorithm):
         self, mdp: TabularMDP, demos: Demonstrations, *, rng: np.random.Generator
     ) -> RewardEstimate:
         start = time.perf_counter()
-        theta = rng.standard_normal(mdp.features.shape[1])  # theta[d]
+        theta = rng.standard_normal(int(mdp.features.shape[1]))  # theta[d]
         return RewardEstimate(
             reward=mdp.features @ theta,  # r[s]
             theta=theta,

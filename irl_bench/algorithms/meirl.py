@@ -194,9 +194,9 @@ class _MEIRL(IRLAlgorithm):
         seconds = (time.perf_counter() - start) / len(rngs)
         estimates = []
         for j in range(len(rngs)):
-            params = {k: v.copy() for k, v in layout.views(result.best[j : j + 1]).items()}
-            params = {k: v[0] for k, v in params.items()}
-            theta = params.pop("theta")
+            blocks = {k: v.copy() for k, v in layout.views(result.best[j : j + 1]).items()}
+            theta = blocks.pop("theta")[0]
+            params: dict[str, Any] = {k: v[0] for k, v in blocks.items()}
             params["best_objective"] = float(result.best_objective[j])
             estimates.append(
                 RewardEstimate(

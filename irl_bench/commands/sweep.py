@@ -90,8 +90,8 @@ def main(args: argparse.Namespace) -> int:
     )
     if report.failed:
         out.write(f"failed cells ({len(report.failed)}):\n")
-        for cell_id, error in report.failed:
-            out.write(f"  {cell_id}: {error}\n")
+        for cell_id, message in report.failed:
+            out.write(f"  {cell_id}: {message}\n")
         out.write("rerun the same command to retry them; finished cells are skipped\n")
     if report.interrupted:
         left = report.selected - report.skipped - len(report.completed) - len(report.failed)
