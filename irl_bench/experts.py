@@ -35,7 +35,7 @@ import numpy as np
 
 from irl_bench.demos import POLICY_KINDS, Demonstrations
 from irl_bench.mdp import TabularMDP, suite_config
-from irl_bench.planning import value_iteration
+from irl_bench.planning import greedy_policy, value_iteration
 from irl_bench.type_aliases import FloatArray, IntArray
 
 #: The paper's corners c_1..c_4 as (row, col).
@@ -222,7 +222,7 @@ def policy_scores(mdp: TabularMDP, policy: str, *, cache: bool = True) -> tuple[
     q = optimal_q(mdp, cache=cache)
     if policy == "boltzmann":
         return q, True
-    return np.eye(mdp.n_actions)[np.argmax(q, axis=-1)], False  # optimal
+    return np.eye(mdp.n_actions)[greedy_policy(q)], False  # optimal
 
 
 def action_weights(score: FloatArray, beta: FloatArray) -> FloatArray:
