@@ -55,6 +55,12 @@ def cell_seed(cell_id: str) -> int:
     return int.from_bytes(digest[:8], "big") & SEED_MASK
 
 
+def shared_cell_id(protocol: str, cell_id: str) -> str:
+    """The id of the cell of ``protocol`` that the cell ``cell_id`` of another protocol
+    shares (same data kind, setting and layout seed): its first part replaced."""
+    return f"{protocol}/{cell_id.split('/', 1)[1]}"
+
+
 @dataclass(frozen=True)
 class Setting:
     """One combination of experiment parameters, named as it appears in cell ids."""
@@ -93,6 +99,9 @@ class Cell:
     """The :class:`irl_bench.experiment.runner.RunSpec` to execute."""
     expected_rows: int
     """Rows a complete cell writes: trials x (algorithms + baselines)."""
+    seed_id: str = ""
+    """The id the cell's seed is derived from: :attr:`id`, or the id of the cell of
+    :attr:`Protocol.cells_of` it shares ("" is read as :attr:`id`)."""
 
 
 @dataclass(frozen=True)
@@ -136,6 +145,11 @@ class Protocol:
     (``[protocol] tuned``, :mod:`irl_bench.experiment.tuned`): under every override."""
     tuned_set: str = ""
     """The tuning set those settings come from ("" when the protocol does not opt in)."""
+    cells_of: str = ""
+    """Another protocol whose cells these are (``[protocol] cells_of``): each cell's seed,
+    so its data, initialisation and start states, is that of the other protocol's cell
+    with the same data kind, setting and layout seed; the ids stay this protocol's.
+    "" for a protocol with cells of its own."""
 
     @property
     def n_estimators(self) -> int:
@@ -203,6 +217,7 @@ class Protocol:
             for data_policy in self.data_policies:
                 for seed in self.seeds:
                     cell_id = f"{self.name}/{data_policy}/{setting.name}/seed{seed}"
+                    seed_id = shared_cell_id(self.cells_of, cell_id) if self.cells_of else cell_id
                     if pattern is not None and not fnmatch.fnmatchcase(cell_id, pattern):
                         continue
                     try:
@@ -216,7 +231,7 @@ class Protocol:
                             mu0=setting.mu0,
                             horizon=self.horizon,
                             trials=self.trials,
-                            seed=cell_seed(cell_id),
+                            seed=cell_seed(seed_id),
                             run_id=cell_id,
                             demos_path=setting.demos_path,
                             configs=configs,
@@ -238,6 +253,7 @@ class Protocol:
                             layout_seed=seed,
                             spec=spec,
                             expected_rows=self.trials * len(spec.estimators),
+                            seed_id=seed_id,
                         )
                     )
         return cells

@@ -22,7 +22,8 @@ def access_table(rows: pd.DataFrame, protocol: str) -> pd.DataFrame:
     part = rows[rows["protocol"] == protocol]
     records = []
     for algo, group in part.groupby("algo", sort=False):
-        budgets = {_budget(text) for text in group["config"].astype(str)}
+        configs = group["config"].astype(str) if "config" in group else ["{}"]
+        budgets = {_budget(text) for text in configs}
         steps = (
             pd.to_numeric(group["env_steps"], errors="coerce").fillna(0)
             if "env_steps" in group

@@ -121,6 +121,7 @@ def _group_table(block: pd.DataFrame, label: Callable[[str], str], colours) -> s
             ),
             cell(f"[{number(r.ci_low, 0)}, {number(r.ci_high, 0)}]", r.ci_low),
             cell(number(r.mean_normalized_return, 3), r.mean_normalized_return),
+            cell(_access(r)),
         ]
         for r in block.itertuples(index=False)
     ]
@@ -133,9 +134,17 @@ def _group_table(block: pd.DataFrame, label: Callable[[str], str], colours) -> s
             "mean ± 2 s.e.",
             f"bootstrap {LEVEL}",
             "normalised return",
+            "access",
         ],
         rows,
     )
+
+
+def _access(record) -> str:
+    """What an estimator received: "model", or its step budget per fit."""
+    if getattr(record, "access", "model") != "interaction":
+        return "model"
+    return f"{int(record.budget):,} env steps"
 
 
 def _protocol_section(

@@ -35,6 +35,7 @@ from irl_bench.reports.outputs import Report
 from irl_bench.reports.tables import (
     ALL,
     TABLE_METRIC,
+    access_cells,
     data_kinds,
     estimators,
     label,
@@ -188,7 +189,8 @@ def setting_table(
     block = part[part["data_policy"] == data]
     mean, se2 = f"mean_{metric}", f"se2_{metric}"
     digits = digits_for(block[mean])
-    rows = []
+    access = access_cells(summary, protocol, algos)
+    rows = [Row(("Access", ""), tuple(access))] if access else []
     counts: list[tuple[int, int]] = []
     for setting in dict.fromkeys(block["setting"]):
         marks = marks_of(stats_table, protocol, metric, data, setting)

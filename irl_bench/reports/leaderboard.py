@@ -39,6 +39,7 @@ from irl_bench.reports.rows import (
     read_notes,
     select_estimators,
 )
+from irl_bench.reports.shared import with_shared_rows
 from irl_bench.reports.tables import (
     LOWER_IS_BETTER,
     STAT_METRICS,
@@ -138,7 +139,7 @@ def write_leaderboard(
             + ", ".join(table_metrics())
         )
     merged = merge_results(results)
-    rows, order = select_estimators(merged.rows, algos, baselines=baselines)
+    rows, order = select_estimators(with_shared_rows(merged.rows), algos, baselines=baselines)
     dropped = merged.dropped
     check_reference(rows, reference)
     out = Path(out)

@@ -22,6 +22,7 @@ from irl_bench.reports.tables import (
     ALL,
     STAT_METRICS,
     PaperStatistics,
+    access_cells,
     data_kinds,
     estimators,
     label,
@@ -348,6 +349,7 @@ def protocol_section(
 ) -> list[str]:
     part = summary[summary["protocol"] == protocol]
     algos = estimators(part)
+    access = access_cells(summary, protocol, algos)
     parts = ["", f"## Protocol {escape.markdown_code(protocol)}", ""]
     how = (
         f"in parentheses the paired difference to the best with its {LEVEL} interval, a "
@@ -387,7 +389,7 @@ def protocol_section(
             "their bootstrap intervals are in `summary.csv`.",
             "",
         ]
-        body = []
+        body = [["access", "", *access]] if access else []
         blocks = []
         for setting in settings:
             stat = stat_block(stats_table, protocol, "paper_total", data, setting)
@@ -405,7 +407,7 @@ def protocol_section(
         parts += [markdown_table(["setting", "runs", *map(name, algos)], body)]
         parts += power_notes(_counts(blocks), " (rows with that count)") + [""]
         parts += [f"{kind} data: mean normalized return (1 = optimal, 0 = uniform policy)", ""]
-        body = []
+        body = [["access", *access]] if access else []
         for setting in settings:
             row = [escape.markdown(setting)]
             for algo in algos:
