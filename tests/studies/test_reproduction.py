@@ -76,6 +76,36 @@ def test_every_added_file_holds_whole_cells_of_a_protocol() -> None:
             assert sorted(group["trial"]) == list(range(len(group))), path.name
 
 
+@pytest.mark.slow
+def test_the_papers_board_is_complete_at_full_trials_with_tuned_settings() -> None:
+    """Issue 20: every built-in estimator is on every digiovanni2020 cell at the protocol's
+    J, and every baseline with tuned settings (the protocol opts in) was fitted with them."""
+    from irl_bench.algorithms import get
+    from irl_bench.algorithms.base import InteractiveIRLAlgorithm
+    from irl_bench.algorithms.registry import BUILTINS
+
+    protocol = load_protocol("digiovanni2020")
+    assert protocol.tuned_set == "digiovanni2020" and protocol.tuned
+    ids = {c.id for c in protocol.cells()}
+    frames = [
+        read_results(p) for p in sorted((LEADERBOARD / "runs").glob("digiovanni2020*.csv.gz"))
+    ]
+    rows = pd.concat(frames, ignore_index=True)
+    rows = rows[rows["run_id"].isin(ids)]
+    model_based = {name for name in BUILTINS if not issubclass(get(name), InteractiveIRLAlgorithm)}
+    assert model_based <= set(rows["algo"]), sorted(model_based - set(rows["algo"]))
+    counts = rows.groupby(["algo", "run_id"]).size()
+    for algo in model_based:
+        per_cell = counts[algo]
+        assert set(per_cell.index) == ids, algo
+        assert set(per_cell) == {protocol.trials}, (algo, sorted(set(per_cell)))
+    for algo, chosen in protocol.tuned.items():
+        configs = rows[rows["algo"] == algo]["config"].map(json.loads)
+        for key, value in chosen.items():
+            values = {json.dumps(c[key]) for c in configs}
+            assert values == {json.dumps(value)}, (algo, key, values)
+
+
 def assert_same_rows(fresh: pd.DataFrame, old: pd.DataFrame) -> None:
     """``fresh`` (rows of a rerun) reproduces ``old`` (committed rows) as promised."""
     fresh = fresh.sort_values(["algo", "trial"]).reset_index(drop=True)
