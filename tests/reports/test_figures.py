@@ -348,3 +348,25 @@ def test_profile_plot_is_a_png_with_ten_estimators(tmp_path: Path) -> None:
     image = imread(path)
     assert image.shape[0] > 300 and image.shape[1] > 600
     assert np.unique(image.reshape(-1, image.shape[2]), axis=0).shape[0] > 10
+
+
+def test_fig4_fits_a_page_width_with_many_estimators(captured) -> None:
+    """Fig. 4's panels are stacked, each at most FIG4_MAX_WIDTH wide, however many
+    estimators it holds (14 here; side by side it was 36 inches)."""
+    rows, _ = load_rows([FIXTURE])
+    extra = []
+    for number in range(11):
+        copy = rows[rows["algo"] == "meirl-det"].copy()
+        copy["algo"] = f"zz-plugin-{number}"
+        extra.append(copy)
+    rows = pd.concat([rows, *extra], ignore_index=True)
+    assert rows["algo"].nunique() >= 14
+    paper_figures.draw_figures(rows, summarize(rows, n_boot=20), "digiovanni2020")
+    drawn = {key: fig for key, fig in captured.figures.items() if key.startswith("fig4")}
+    assert drawn
+    for key, fig in drawn.items():
+        width, height = fig.get_size_inches()
+        assert width <= paper_figures.FIG4_MAX_WIDTH, key
+        tops = [ax.get_position().y0 for ax in fig.axes]
+        lefts = {round(ax.get_position().x0, 6) for ax in fig.axes}
+        assert len(lefts) == 1 and len(set(tops)) == len(fig.axes), key  # one column

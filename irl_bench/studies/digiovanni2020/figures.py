@@ -110,6 +110,10 @@ def _draw_fig2(summary, published, protocol, setting, data, title, colours):
     return fig
 
 
+FIG4_MAX_WIDTH = 12.0
+"""Widest panel of Fig. 4, in inches (1,440 px at the figures' 120 dpi)."""
+
+
 def _draw_fig4(runs: pd.DataFrame, panel: str, spec: tuple[str, str, str], colours):
     import matplotlib.pyplot as plt
 
@@ -129,18 +133,19 @@ def _draw_fig4(runs: pd.DataFrame, panel: str, spec: tuple[str, str, str], colou
     if not groups_kept:
         return None
     algos = estimators(runs)
+    # Panels are stacked (one per row) and a panel is at most FIG4_MAX_WIDTH wide, so the
+    # figure fits a page's width however many estimators it holds.
+    width = min(
+        FIG4_MAX_WIDTH, max(6.5, 0.45 * len(set(runs["layout_seed"])) * max(1, len(algos) / 3))
+    )
     fig, axes = plt.subplots(
-        1,
         len(groups_kept),
-        figsize=(
-            max(6.5, 0.45 * len(set(runs["layout_seed"])) * max(1, len(algos) / 3))
-            * len(groups_kept),
-            3.8,
-        ),
+        1,
+        figsize=(width, 3.4 * len(groups_kept)),
         dpi=120,
         squeeze=False,
     )
-    for ax, group, title in zip(axes[0], groups_kept, titles_kept, strict=True):
+    for ax, group, title in zip(axes[:, 0], groups_kept, titles_kept, strict=True):
         seeds = sorted(set(runs["layout_seed"]))
         position = {seed: i for i, seed in enumerate(seeds)}
         width = 0.8 / (len(algos) * 2)
@@ -170,7 +175,7 @@ def _draw_fig4(runs: pd.DataFrame, panel: str, spec: tuple[str, str, str], colou
         ax.set_xlabel("layout seed")
         ax.set_ylabel("mean total reward")
         ax.set_title(title, fontsize=10)
-    axes[0][-1].legend(
+    axes[0][0].legend(
         fontsize=8,
         ncol=1 if len(algos) <= 5 else 2,
         loc="center left",
