@@ -54,8 +54,18 @@ def test_the_committed_sweep_is_complete(committed: pd.DataFrame) -> None:
 
 
 def test_the_committed_results_are_small() -> None:
-    # issue 9: at most 10 MB per full protocol of the MEIRL estimators.
+    # issue 9: at most 10 MB per full protocol of the MEIRL estimators; issue 20: at most
+    # 10 MB per protocol with every estimator (the files <protocol>[-<algos>].csv.gz).
     assert RESULTS.stat().st_size < 10 * 2**20
+    sizes: dict[str, int] = {}
+    for path in (LEADERBOARD / "runs").glob("*.csv.gz"):
+        stem = path.name.split(".")[0]
+        names = [n for n in available_protocols() if stem == n or stem.startswith(n + "-")]
+        protocol = max(names, key=len)
+        sizes[protocol] = sizes.get(protocol, 0) + path.stat().st_size
+    assert {"digiovanni2020", "garnet", "objectworld"} <= set(sizes)
+    for protocol, size in sizes.items():
+        assert size < 10 * 2**20, (protocol, size)
 
 
 @pytest.mark.slow
