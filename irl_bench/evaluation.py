@@ -226,6 +226,9 @@ class Metric:
     """Its definition, one line of Markdown (the table of docs/protocol.md section 6)."""
     compute: Callable[[Batch], FloatArray]
     """``[K]`` the metric of each estimate of a :class:`Batch`."""
+    higher_is_better: bool = True
+    """False for a metric that is better when lower (``regret``, ``epic``): the
+    leaderboard's marks then go to the lowest mean, and P(X > Y) reads "X better"."""
 
     def __post_init__(self) -> None:
         if (
@@ -243,6 +246,8 @@ class Metric:
             )
         if not callable(self.compute):
             raise ValueError(f"metric {self.name}: compute must be callable(batch) -> [K] array")
+        if not isinstance(self.higher_is_better, bool):
+            raise ValueError(f"metric {self.name}: higher_is_better must be True or False")
         if "\n" in self.description or "|" in self.description:
             raise ValueError(f"metric {self.name}: the description is one line without '|'")
 
@@ -302,6 +307,13 @@ def summary_metrics() -> tuple[str, ...]:
     return tuple(sorted(names, key=lambda name: name != HEADLINE_METRIC))
 
 
+def higher_is_better(name: str) -> bool:
+    """Whether the metric ``name`` is better when higher (``paper_total`` and a name the
+    registry does not hold, such as a plugin's column: True)."""
+    metric = _REGISTRY.get(name)
+    return True if metric is None else metric.higher_is_better
+
+
 def metrics_table() -> str:
     """The Markdown table of every metric's definition (docs/protocol.md section 6)."""
     lines = ["| metric | definition |", "|---|---|"]
@@ -356,6 +368,7 @@ for _metric in (
         summary=True,
         description="`J(pi*) - J(pi_hat)`",
         compute=lambda batch: batch.evaluator.j_star - batch.returns,
+        higher_is_better=False,
     ),
     Metric(
         "policy_agreement",
@@ -374,6 +387,7 @@ for _metric in (
         summary=True,
         description="the EPIC distance below, in `[0, 1]`",
         compute=lambda batch: state_reward_epic(batch.evaluator.mdp, batch.rewards),
+        higher_is_better=False,
     ),
     Metric(
         "reward_corr",

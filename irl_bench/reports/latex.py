@@ -27,6 +27,7 @@ import re
 
 import pandas as pd
 
+from irl_bench import evaluation
 from irl_bench.defaults import BASELINES
 from irl_bench.reports import escape
 from irl_bench.reports.generated import GENERATED
@@ -70,6 +71,11 @@ def metric_name(metric: str) -> str:
     return METRIC_NAMES.get(metric, f"\\texttt{{{escape.latex(metric)}}}")
 
 
+def _lower(metric: str) -> str:
+    """``" (lower is better; bold: the lowest)"`` for a metric better when lower."""
+    return "" if evaluation.higher_is_better(metric) else " (lower is better; bold: the lowest)"
+
+
 def caption(kind: str, protocol: str, **facts: object) -> str:
     """Every caption of the leaderboard's tables (LaTeX), by ``kind``:
 
@@ -85,7 +91,8 @@ def caption(kind: str, protocol: str, **facts: object) -> str:
         what = "every setting and data kind" if data == ALL else f"{escape.latex(data)} data"
         unit = "layout seeds" if data == ALL else "runs"
         return (
-            f"Mean {metric_name(metric)} over {unit}, {what}, {where}; Runs: the runs every "
+            f"Mean {metric_name(metric)}{_lower(metric)} over {unit}, {what}, {where}; Runs: "
+            "the runs every "
             "estimator of the row has, the only ones compared, by every comparison of the "
             f"row. {_tex_how(counts, bool(facts.get('baselines', True)))}"
         )

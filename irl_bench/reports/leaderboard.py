@@ -41,7 +41,6 @@ from irl_bench.reports.rows import (
 )
 from irl_bench.reports.shared import with_shared_rows
 from irl_bench.reports.tables import (
-    LOWER_IS_BETTER,
     STAT_METRICS,
     TABLE_METRIC,
     PaperStatistics,
@@ -128,11 +127,6 @@ def write_leaderboard(
     while the files move it lists the old and the new bytes, so a file is always one of
     them.
     """
-    if metric in LOWER_IS_BETTER:
-        raise LeaderboardError(
-            f"--metric: '{metric}' is better when lower, and the tables mark the highest "
-            "mean as the best; the tables report one of: " + ", ".join(table_metrics())
-        )
     if metric not in table_metrics():
         raise LeaderboardError(
             f"--metric: unknown metric '{metric}'; the tables report one of: "

@@ -86,18 +86,12 @@ TABLE_METRIC = "paper_total"
 ``irl-bench leaderboard --metric`` chooses another (:func:`table_metrics`)."""
 
 
-LOWER_IS_BETTER = ("regret", "epic")
-"""Built-in metrics that are better when lower.  The tables' marks (bold: best, dagger:
-tie) go to the highest mean (:func:`irl_bench.stats.compare`), so the tables do not
-report these."""
-
-
 def table_metrics() -> tuple[str, ...]:
     """The metrics the tables can report: :data:`TABLE_METRIC` and every summary metric
-    of the registry (:func:`irl_bench.evaluation.summary_metrics`; a registered metric
-    is taken to be better when higher) but :data:`LOWER_IS_BETTER`."""
-    names = (TABLE_METRIC, *evaluation.summary_metrics())
-    return tuple(name for name in dict.fromkeys(names) if name not in LOWER_IS_BETTER)
+    of the registry (:func:`irl_bench.evaluation.summary_metrics`).  The marks go to the
+    best mean: the highest, or the lowest for a metric registered as better when lower
+    (``regret``, ``epic``: :attr:`irl_bench.evaluation.Metric.higher_is_better`)."""
+    return tuple(dict.fromkeys((TABLE_METRIC, *evaluation.summary_metrics())))
 
 
 def summarize(
@@ -385,6 +379,7 @@ def paper_statistics(
                         candidates=candidates,
                         n_boot=n_boot,
                         seed_key=f"{protocol}/{data}/{setting}",
+                        higher_is_better=evaluation.higher_is_better(metric),
                     )
                 except ValueError as error:
                     skipped.append(f"{protocol}/{data}/{setting} ({metric}): {error}")

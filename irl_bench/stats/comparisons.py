@@ -4,6 +4,7 @@ of improvement, paired tests with Holm's correction, marks, performance profiles
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -457,6 +458,7 @@ def compare(
     n_boot: int = N_BOOTSTRAP,
     seed_key: str = "",
     candidates: Sequence[str] | None = None,
+    higher_is_better: bool = True,
 ) -> Comparison:
     """All the statistics of one table (for example one protocol x data kind x setting)
     from its result rows.  ``reference`` defaults to the best by mean; ``taus`` to 101
@@ -466,10 +468,13 @@ def compare(
     and are the Holm family of both sets of paired tests (against the best and against
     the reference).  The aggregates, the marks and the differences to the reference all
     use the runs every estimator has (one count, ``n_runs``, for the whole table); only
-    P(X > Y) uses each pair's shared runs (its own ``n_runs``)."""
+    P(X > Y) uses each pair's shared runs (its own ``n_runs``).  ``higher_is_better=False``
+    (a metric such as regret): the best, and so the default reference and the marks, is
+    the lowest mean, and P(X > Y) is the probability that X is *better* (lower); the
+    aggregates, differences and profiles are of the metric as it is."""
     scores = run_scores(rows, metric, strata)
     if reference is None:
-        reference = best_by_mean(scores, candidates=candidates)
+        reference = best_by_mean(scores, higher_is_better, candidates=candidates)
     else:
         scores.index(reference)
     grid = tau_grid(scores) if taus is None else np.asarray(taus, dtype=float)
@@ -493,9 +498,20 @@ def compare(
     return Comparison(
         reference=reference,
         aggregates=aggregate_table(scores, n_boot=n_boot, seed_key=key),
-        improvement=probability_of_improvement(scores, n_boot=n_boot, seed_key=key),
+        improvement=probability_of_improvement(
+            scores if higher_is_better else dataclasses.replace(scores, trials=-scores.trials),
+            n_boot=n_boot,
+            seed_key=key,
+        ),
         differences=differences,
-        marks=mark_best(scores, alpha=alpha, n_boot=n_boot, seed_key=key, candidates=candidates),
+        marks=mark_best(
+            scores,
+            alpha=alpha,
+            higher_is_better=higher_is_better,
+            n_boot=n_boot,
+            seed_key=key,
+            candidates=candidates,
+        ),
         profiles=performance_profiles(scores, grid, n_boot=n_boot, seed_key=key),
         taus=grid,
     )

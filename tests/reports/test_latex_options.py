@@ -125,6 +125,17 @@ def test_metric_chooses_what_the_tables_report(ordered_board, default_board) -> 
     assert "se2_normalized_return" in summary.columns
 
 
+def test_a_metric_better_when_lower_is_reported_as_such(tmp_path: Path) -> None:
+    board = write_leaderboard(
+        [FIXTURE], tmp_path / "regret", plots=False, n_boot=BOOT, metric="regret"
+    )
+    text = (board.out / "table-digiovanni2020-myopic.tex").read_text()
+    assert "Mean regret (lower is better; bold: the lowest) over runs" in text
+    stats_table = pd.read_csv(board.out / "statistics.csv")
+    regret = stats_table[(stats_table["metric"] == "regret") & (stats_table["mark"] == "best")]
+    assert set(regret["algo"]) == {"meirl-det"}  # the only IRL estimator of the fixture
+
+
 def test_no_baselines_and_no_reproduction(tmp_path: Path, default_board) -> None:
     out = tmp_path / "board"
     first = write_leaderboard([FIXTURE], out, plots=False, n_boot=BOOT)
@@ -148,7 +159,6 @@ def test_no_baselines_and_no_reproduction(tmp_path: Path, default_board) -> None
     [
         (["--algos", "meirl-det", "mce-irl"], ["'mce-irl'", "meirl-det, random-theta, true-theta"]),
         (["--metric", "total"], ["--metric", "'total'", "paper_total, normalized_return"]),
-        (["--metric", "regret"], ["'regret' is better when lower", "policy_agreement"]),
         (["--algos", "true-theta", "--no-baselines"], ["baseline 'true-theta'"]),
     ],
 )

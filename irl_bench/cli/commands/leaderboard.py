@@ -76,9 +76,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="the metric of the mean-and-2-s.e. tables (tables.tex, table-*.tex): "
         "paper_total (default, the paper's total reward) or a summary metric of the "
-        "registry that is better when higher (normalized_return, expected_return, "
-        "policy_agreement, reward_corr: docs/protocol.md section 6); the statistics table "
-        "stays on normalized_return",
+        "registry (normalized_return, expected_return, regret, policy_agreement, epic, "
+        "reward_corr: docs/protocol.md section 6; for regret and epic, better when lower, "
+        "the lowest mean is marked); the statistics table stays on normalized_return",
     )
     parser.add_argument(
         "--no-reproduction",
