@@ -130,6 +130,7 @@ from irl_bench.experiment.cells import (
     setting_label,
 )
 from irl_bench.experiment.protocol_budgets import protocol_budgets
+from irl_bench.experiment.protocol_shared import cells_of_name, check_shared_cells
 from irl_bench.experiment.tuned import TuningError, opted_in
 
 if sys.version_info >= (3, 11):
@@ -349,10 +350,10 @@ def parse_protocol(
         budgets=budgets,
         tuned=tuned,
         tuned_set=tuned_set,
-        cells_of=_cells_of(head.get("cells_of", ""), name, folder, at),
+        cells_of=cells_of_name(head.get("cells_of", ""), name, folder, at, load_protocol),
     )
     if protocol.cells_of:
-        _check_shared_cells(protocol, head["cells_of"], folder, at)
+        check_shared_cells(protocol, head["cells_of"], folder, at, load_protocol)
     _check_config_targets(protocol)
     _check_config_values(protocol)
     check_size(protocol)
@@ -371,76 +372,6 @@ def _tuned(
     for algo, settings in found.items():
         _check_overrides(f"{where} tuned ({settings.source})", algo, settings.config)
     return {algo: dict(settings.config) for algo, settings in found.items()}
-
-
-def _cells_of(value: Any, name: str, folder: Path | None, where: str) -> str:
-    """The name of the protocol named by ``cells_of`` ("" when not given)."""
-    if value == "":
-        return ""
-    if not isinstance(value, str) or not value.strip():
-        raise ProtocolError(f"{where}: 'cells_of' must name a protocol, got {value!r}")
-    other = _load_shared(value, folder, where)
-    if other.name == name:
-        raise ProtocolError(f"{where}: cells_of names this protocol itself ('{name}')")
-    if other.cells_of:
-        raise ProtocolError(
-            f"{where}: cells_of = '{value}' shares the cells of '{other.cells_of}' itself; "
-            f"name '{other.cells_of}' instead"
-        )
-    return other.name
-
-
-def _load_shared(value: str, folder: Path | None, where: str) -> Protocol:
-    looks_like_path = value.endswith(".toml") or "/" in value or "\\" in value
-    target: str | Path = (folder / value) if looks_like_path and folder is not None else value
-    key = str(Path(target).resolve()) if looks_like_path else value
-    if key in _SHARED_LOADING:  # the file names itself, or a cycle of cells_of
-        raise ProtocolError(
-            f"{where}: cells_of = '{value}' names this protocol itself, or a protocol whose "
-            "cells_of leads back to it; name a protocol with cells of its own"
-        )
-    _SHARED_LOADING.add(key)
-    try:
-        return load_protocol(target)
-    except ProtocolError as error:
-        raise ProtocolError(f"{where}: cells_of: {error}") from None
-    finally:
-        _SHARED_LOADING.discard(key)
-
-
-_SHARED_LOADING: set[str] = set()
-"""Protocols whose ``cells_of`` is being read (a cycle is refused, not followed)."""
-
-
-def _check_shared_cells(protocol: Protocol, value: str, folder: Path | None, where: str) -> None:
-    """Every cell of ``protocol`` is a cell of the ``cells_of`` protocol, with the same
-    world, horizon and data parameters (so sharing its seed shares its data)."""
-    other = _load_shared(value, folder, where)
-    problems = []
-    if other.env != protocol.env:
-        problems.append(f"env '{protocol.env}' is not '{other.env}'")
-    if other.horizon != protocol.horizon:
-        problems.append(f"horizon {protocol.horizon} is not {other.horizon}")
-    problems += [f"data kind '{d}' is not one of its" for d in protocol.data_policies
-                 if d not in other.data_policies]  # fmt: skip
-    problems += [f"seed {s} is not one of its" for s in protocol.seeds if s not in other.seeds]
-    theirs = {setting.name: setting for setting in other.settings}
-    for setting in protocol.settings:
-        match = theirs.get(setting.name)
-        if match is None:
-            problems.append(f"setting '{setting.name}' is not one of its")
-            continue
-        for key in (*SETTING_KEYS, "demos_path"):
-            if getattr(setting, key) != getattr(match, key):
-                problems.append(
-                    f"setting '{setting.name}' has {key} = {getattr(setting, key)!r}, "
-                    f"its {getattr(match, key)!r}"
-                )
-    if problems:
-        raise ProtocolError(
-            f"{where}: cells_of = '{value}': these cells are not that protocol's: "
-            + "; ".join(problems)
-        )
 
 
 def _config_class(algorithm: str) -> type | None:

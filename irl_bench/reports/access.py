@@ -9,6 +9,7 @@ reader sees which estimators learned from the model and which from how many step
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 
 import pandas as pd
 
@@ -73,3 +74,28 @@ def access_lines(rows: pd.DataFrame, protocol: str) -> list[str]:
         f"environments: {each}{rest}. Every estimate is scored exactly on the true model.",
         "",
     ]
+
+
+def with_access(summary: pd.DataFrame, rows: pd.DataFrame) -> pd.DataFrame:
+    """``summary`` with what each estimator received (:mod:`irl_bench.reports.access`):
+    ``access`` ("model" or "interaction"), ``budget`` (environment steps allowed per fit,
+    0 for a fit on the model) and ``env_steps_per_fit`` (steps taken per fit)."""
+    if summary.empty:
+        return summary.assign(access=pd.Series(dtype=str), budget=0, env_steps_per_fit=0.0)
+    tables = [
+        access_table(rows, str(protocol)).assign(protocol=protocol)
+        for protocol in summary["protocol"].unique()
+    ]
+    access = pd.concat(tables, ignore_index=True).rename(columns={"env_steps": "env_steps_per_fit"})
+    return summary.merge(access, on=["protocol", "algo"], how="left", validate="many_to_one")
+
+
+def access_cells(summary: pd.DataFrame, protocol: str, algos: Sequence[str]) -> list[str] | None:
+    """Per estimator of ``algos``: "model", or its budget ("100,000 steps"); None when every
+    estimator of ``protocol`` was fitted on the model (the tables then show no access row)."""
+    part = summary[summary["protocol"] == protocol]
+    if "access" not in part or not (part["access"] == "interaction").any():
+        return None
+    first = part.drop_duplicates("algo").set_index("algo")
+    interactive = first["access"] == "interaction"
+    return [f"{int(first.loc[a, 'budget']):,} steps" if interactive[a] else "model" for a in algos]

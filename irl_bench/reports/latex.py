@@ -30,13 +30,13 @@ import pandas as pd
 from irl_bench import evaluation
 from irl_bench.defaults import BASELINES
 from irl_bench.reports import escape
+from irl_bench.reports.access import access_cells
 from irl_bench.reports.generated import GENERATED
 from irl_bench.reports.latex_layout import Column, Row, Table, render
 from irl_bench.reports.outputs import Report
 from irl_bench.reports.tables import (
     ALL,
     TABLE_METRIC,
-    access_cells,
     data_kinds,
     estimators,
     label,

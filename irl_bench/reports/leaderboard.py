@@ -23,6 +23,7 @@ import pandas as pd
 
 from irl_bench import stats
 from irl_bench._fileio import OutputTargetError, StagedDirectory, atomic_output
+from irl_bench.reports.access import with_access
 from irl_bench.reports.generated import (
     MANIFEST,
     is_marked,
@@ -222,7 +223,7 @@ def _report(
     reproduction: bool,
 ) -> Report:
     """Every number of the leaderboard, computed from the chosen rows."""
-    summary = summarize(rows, n_boot=n_boot, metric=metric)
+    summary = with_access(summarize(rows, n_boot=n_boot, metric=metric), rows)
     protocols = set(summary["protocol"])
     return Report(
         rows=rows,

@@ -13,7 +13,7 @@ import pandas as pd
 from irl_bench import stats
 from irl_bench.experiment.sweep import sweep_log_path
 from irl_bench.reports import escape
-from irl_bench.reports.access import access_lines
+from irl_bench.reports.access import access_cells, access_lines
 from irl_bench.reports.figure_data import FIGURE_CAPTIONS, figure_key
 from irl_bench.reports.generated import GENERATED
 from irl_bench.reports.outputs import Report
@@ -22,7 +22,6 @@ from irl_bench.reports.tables import (
     ALL,
     STAT_METRICS,
     PaperStatistics,
-    access_cells,
     data_kinds,
     estimators,
     label,

@@ -114,34 +114,7 @@ def summarize(
     for (protocol, algo), group in pooled.groupby(["protocol", "algo"], sort=False):
         units = group.groupby("layout_seed")[["paper_total", *summary_means()]].mean()
         records.append(_summary_record(protocol, ALL, ALL, algo, group, units, n_boot, metric))
-    return sort_groups(with_access(pd.DataFrame.from_records(records), rows))
-
-
-def with_access(summary: pd.DataFrame, rows: pd.DataFrame) -> pd.DataFrame:
-    """``summary`` with what each estimator received (:mod:`irl_bench.reports.access`):
-    ``access`` ("model" or "interaction"), ``budget`` (environment steps allowed per fit,
-    0 for a fit on the model) and ``mean_env_steps`` (steps taken per fit)."""
-    from irl_bench.reports.access import access_table  # access labels with this module
-
-    if summary.empty:
-        return summary.assign(access=pd.Series(dtype=str), budget=0, mean_env_steps=0.0)
-    tables = [
-        access_table(rows, str(protocol)).assign(protocol=protocol)
-        for protocol in summary["protocol"].unique()
-    ]
-    access = pd.concat(tables, ignore_index=True).rename(columns={"env_steps": "mean_env_steps"})
-    return summary.merge(access, on=["protocol", "algo"], how="left", validate="many_to_one")
-
-
-def access_cells(summary: pd.DataFrame, protocol: str, algos: Sequence[str]) -> list[str] | None:
-    """Per estimator of ``algos``: "model", or its budget ("100,000 steps"); None when every
-    estimator of ``protocol`` was fitted on the model (the tables then show no access row)."""
-    part = summary[summary["protocol"] == protocol]
-    if "access" not in part or not (part["access"] == "interaction").any():
-        return None
-    first = part.drop_duplicates("algo").set_index("algo")
-    interactive = first["access"] == "interaction"
-    return [f"{int(first.loc[a, 'budget']):,} steps" if interactive[a] else "model" for a in algos]
+    return sort_groups(pd.DataFrame.from_records(records))
 
 
 def _summary_record(protocol, setting, data, algo, runs, units, n_boot, metric) -> dict:

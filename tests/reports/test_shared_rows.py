@@ -9,8 +9,8 @@ import json
 import pandas as pd
 
 from irl_bench.experiment.cells import cell_seed
+from irl_bench.reports.access import access_cells, with_access
 from irl_bench.reports.shared import sharing_protocols, with_shared_rows
-from irl_bench.reports.tables import access_cells, with_access
 
 MINE = "digiovanni2020-interactive"
 THEIRS = "digiovanni2020"
