@@ -27,6 +27,7 @@ from irl_bench.numerics import (
     lower_cpu_environment,
     relative_difference,
 )
+from irl_bench.reports.access import with_access
 from irl_bench.reports.agreement import measured_columns, relative_differences, tolerance
 from irl_bench.reports.outputs import csv_bytes
 from irl_bench.reports.rows import merge_results
@@ -105,7 +106,7 @@ def assert_merges_and_leaves_the_figures(fresh: Path) -> pd.DataFrame:
     }
     assert (agreement["shared"] == 20).all()
     mine = merge_results([fresh, COMMITTED])  # the rerun's copies are kept
-    summary = printed(summarize(mine.rows))
+    summary = printed(with_access(summarize(mine.rows), mine.rows))
     summary = summary[summary["protocol"] == "digiovanni2020"].reset_index(drop=True)
     pd.testing.assert_frame_equal(summary, committed_summary(set(mine.rows["algo"])))
     return agreement

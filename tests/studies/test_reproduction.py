@@ -110,7 +110,7 @@ def test_the_papers_board_is_complete_at_full_trials_with_tuned_settings() -> No
         assert set(per_cell.index) == ids, algo
         assert set(per_cell) == {protocol.trials}, (algo, sorted(set(per_cell)))
     for algo, chosen in protocol.tuned.items():
-        configs = rows[rows["algo"] == algo]["config"].map(json.loads)
+        configs = rows[rows["algo"] == algo]["config"].map(lambda text: json.loads(text)["algo"])
         for key, value in chosen.items():
             values = {json.dumps(c[key]) for c in configs}
             assert values == {json.dumps(value)}, (algo, key, values)
