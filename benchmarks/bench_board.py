@@ -19,6 +19,10 @@ and after: rows' ``fit_seconds`` are wall times of their sweep, so a loaded mach
 wrote larger ones.  ``--json`` prints one JSON line per (protocol, algorithm) instead.
 
     python benchmarks/bench_board.py [--source rows|sample] [--cells 1] [--protocol P ...]
+        [--listed | --committed]
+
+``--committed`` prices only the estimators the committed board holds on each protocol
+(its own files under ``leaderboard/runs/``): what refreshing ``leaderboard/`` costs.
 
 Target (issue 20): every committed protocol with every built-in at full trials in under
 20 minutes on 2 idle cores.
@@ -75,6 +79,22 @@ def from_rows(protocol: Protocol, algos: Sequence[str], runs: Path) -> dict[str,
     return {a: (float(np.mean(v)) if v else None) for a, v in seconds.items()}
 
 
+def committed_algorithms(protocol: Protocol, runs: Path) -> set[str]:
+    """The estimators with committed rows on ``protocol``'s cells: its own files
+    (``<protocol>.csv.gz``, ``<protocol>-<algos>.csv.gz``; not those of a protocol whose
+    name only starts like it, such as digiovanni2020-interactive)."""
+    longer = [n for n in available_protocols() if n.startswith(protocol.name + "-")]
+    found: set[str] = set()
+    for path in sorted(runs.glob(f"{protocol.name}*.csv.gz")):
+        stem = path.name.split(".")[0]
+        mine = stem == protocol.name or stem.startswith(protocol.name + "-")
+        if not mine or any(stem == n or stem.startswith(n + "-") for n in longer):
+            continue
+        frame = read_results(path)
+        found |= set(frame["algo"].astype(str))
+    return found
+
+
 def sample_cells(protocol: Protocol, n: int) -> list[Cell]:
     cells = protocol.cells()
     picks = np.unique(np.linspace(0, len(cells) - 1, num=min(n, len(cells))).round().astype(int))
@@ -108,6 +128,11 @@ def main() -> int:
     parser.add_argument("--cells", type=int, default=1, help="cells per protocol (sample)")
     parser.add_argument("--protocol", action="append", help="only these protocols")
     parser.add_argument("--listed", action="store_true", help="only the protocol's algorithms")
+    parser.add_argument(
+        "--committed",
+        action="store_true",
+        help="only the estimators the committed board holds (what refreshing it costs)",
+    )
     parser.add_argument("--runs", type=Path, default=RUNS, help="committed rows (rows source)")
     parser.add_argument("--cores", type=int, default=2)
     parser.add_argument("--json", action="store_true")
@@ -117,6 +142,9 @@ def main() -> int:
     lines: list[dict[str, Any]] = []
     for protocol in board_protocols(args.protocol):
         algos = algorithms_of(protocol, args.listed)
+        if args.committed:
+            held = committed_algorithms(protocol, args.runs)
+            algos = [a for a in algos if a in held]
         n_cells = len(protocol.cells())
         if args.source == "rows":
             per_fit = from_rows(protocol, algos, args.runs)
