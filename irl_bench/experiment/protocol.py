@@ -130,7 +130,7 @@ from irl_bench.experiment.cells import (
     setting_label,
 )
 from irl_bench.experiment.protocol_budgets import protocol_budgets
-from irl_bench.experiment.protocol_shared import cells_of_name, check_shared_cells
+from irl_bench.experiment.protocol_shared import check_shared_cells, shared_protocol
 from irl_bench.experiment.tuned import TuningError, opted_in
 
 if sys.version_info >= (3, 11):
@@ -333,6 +333,7 @@ def parse_protocol(
         raise ProtocolError(f"{where}: two settings share a name: {names}")
     tuned_set = head.get("tuned", "")
     tuned = _tuned(tuned_set, env, seeds, folder, at)
+    shared = shared_protocol(head.get("cells_of", ""), name, folder, at, load_protocol)
     protocol = Protocol(
         name=name,
         description=description,
@@ -350,10 +351,10 @@ def parse_protocol(
         budgets=budgets,
         tuned=tuned,
         tuned_set=tuned_set,
-        cells_of=cells_of_name(head.get("cells_of", ""), name, folder, at, load_protocol),
+        cells_of="" if shared is None else shared.name,
     )
-    if protocol.cells_of:
-        check_shared_cells(protocol, head["cells_of"], folder, at, load_protocol)
+    if shared is not None:
+        check_shared_cells(protocol, shared, head["cells_of"], at)
     _check_config_targets(protocol)
     _check_config_values(protocol)
     check_size(protocol)

@@ -14,10 +14,12 @@ Loader = Callable[[str | Path], Protocol]
 """:func:`irl_bench.experiment.protocol.load_protocol`."""
 
 
-def cells_of_name(value: Any, name: str, folder: Path | None, where: str, load: Loader) -> str:
-    """The name of the protocol named by ``cells_of`` ("" when not given)."""
+def shared_protocol(
+    value: Any, name: str, folder: Path | None, where: str, load: Loader
+) -> Protocol | None:
+    """The protocol named by ``cells_of``, read and checked (None when not given)."""
     if value == "":
-        return ""
+        return None
     if not isinstance(value, str) or not value.strip():
         raise ProtocolError(f"{where}: 'cells_of' must name a protocol, got {value!r}")
     other = _load_shared(value, folder, where, load)
@@ -28,7 +30,7 @@ def cells_of_name(value: Any, name: str, folder: Path | None, where: str, load: 
             f"{where}: cells_of = '{value}' shares the cells of '{other.cells_of}' itself; "
             f"name '{other.cells_of}' instead"
         )
-    return other.name
+    return other
 
 
 def _load_shared(value: str, folder: Path | None, where: str, load: Loader) -> Protocol:
@@ -53,12 +55,9 @@ _SHARED_LOADING: set[str] = set()
 """Protocols whose ``cells_of`` is being read (a cycle is refused, not followed)."""
 
 
-def check_shared_cells(
-    protocol: Protocol, value: str, folder: Path | None, where: str, load: Loader
-) -> None:
-    """Every cell of ``protocol`` is a cell of the ``cells_of`` protocol, with the same
-    world, horizon and data parameters (so sharing its seed shares its data)."""
-    other = _load_shared(value, folder, where, load)
+def check_shared_cells(protocol: Protocol, other: Protocol, value: str, where: str) -> None:
+    """Every cell of ``protocol`` is a cell of ``other`` (its ``cells_of = value``), with
+    the same world, horizon and data parameters (so sharing its seed shares its data)."""
     problems = []
     if other.env != protocol.env:
         problems.append(f"env '{protocol.env}' is not '{other.env}'")
