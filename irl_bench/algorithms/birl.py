@@ -40,7 +40,8 @@ from irl_bench.algorithms.ml_irl import action_counts
 from irl_bench.algorithms.policy_walk import GREEDY_TOL, PolicyWalker, successor_features
 from irl_bench.demos.dataset import Demonstrations
 from irl_bench.mdp import TabularMDP
-from irl_bench.type_aliases import FloatArray
+from irl_bench.planning import SPARSE_SOLVE_MIN_STATES
+from irl_bench.type_aliases import FloatArray, IntArray
 
 Prior = Literal["gaussian", "uniform"]
 
@@ -126,63 +127,143 @@ class BIRL(IRLAlgorithm[BIRLConfig]):
         n_states, n_actions, d = mdp.n_states, mdp.n_actions, mdp.features.shape[1]
         counts = action_counts(demos, n_states, n_actions)  # C[s, a]
         n_s = counts.sum(axis=1)  # n[s]
-        walker = PolicyWalker(mdp)
         seen = np.flatnonzero(n_s)  # only the states in the data enter the likelihood
-        counts_seen, n_seen = np.ascontiguousarray(counts[seen].T), n_s[seen]  # C^T [A, s]
-
-        theta = _draw_prior(rng, d, cfg)
-        greedy_start = (mdp.expected_features @ theta).argmax(axis=1).astype(np.int64)
-        candidate, q = walker.optimal(theta, walker.start(greedy_start))
-        current = walker.accept(candidate)
-        log_post = _log_likelihood_by_action(q.T[:, seen], counts_seen, n_seen, cfg.alpha)
-        log_post += _log_prior(theta, cfg)
-
+        theta0 = _draw_prior(rng, d, cfg)
+        draws = _draw_steps(rng, d, cfg)
+        compiled = self.compiled and n_states < SPARSE_SOLVE_MIN_STATES
+        chain = (_compiled_chain if compiled else _numpy_chain)(
+            mdp, counts, seen, theta0, draws, cfg
+        )
+        mean = chain.total / cfg.n_samples
+        sd = np.sqrt(np.maximum(chain.total_sq / cfg.n_samples - mean * mean, 0.0))
         n_steps = cfg.burn_in + cfg.n_samples
-        trace = np.empty(n_steps)  # log posterior after each step
-        total = np.zeros(d)
-        total_sq = np.zeros(d)
-        best_theta, best_log_post = theta.copy(), log_post
-        accepted = 0
-        for step in range(n_steps):
-            k = int(rng.integers(d))
-            move = cfg.delta if rng.integers(2) else -cfg.delta
-            u = rng.random()
-            proposal = theta.copy()
-            proposal[k] += move
-            prior = _log_prior(proposal, cfg)
-            if np.isfinite(prior):
-                candidate, q_new = walker.optimal(proposal, current)
-                likelihood = _log_likelihood_by_action(
-                    q_new.T[:, seen], counts_seen, n_seen, cfg.alpha
-                )
-                new_log_post = likelihood + prior
-                if np.log(u) < new_log_post - log_post:
-                    theta, log_post = proposal, new_log_post
-                    current = walker.accept(candidate)
-                    accepted += 1
-                    if log_post > best_log_post:
-                        best_theta, best_log_post = theta.copy(), log_post
-            trace[step] = log_post
-            if step >= cfg.burn_in:
-                total += theta
-                total_sq += theta * theta
-        mean = total / cfg.n_samples
-        sd = np.sqrt(np.maximum(total_sq / cfg.n_samples - mean * mean, 0.0))
         return RewardEstimate(
             reward=mdp.features @ mean,
             theta=mean,
-            objective=trace,
+            objective=chain.trace,
             n_updates=n_steps,
             fit_seconds=time.perf_counter() - start,
             params={
                 "theta_sd": sd,
-                "theta_map": best_theta,
-                "log_posterior_map": best_log_post,
-                "acceptance_rate": accepted / n_steps,
-                "n_policy_switches": walker.n_updates,
-                "n_inverses": walker.n_inverses,
+                "theta_map": chain.best_theta,
+                "log_posterior_map": chain.best_log_post,
+                "acceptance_rate": chain.accepted / n_steps,
+                "n_policy_switches": chain.n_policy_switches,
+                "n_inverses": chain.n_inverses,
+                "compiled": compiled,
             },
         )
+
+    compiled: ClassVar[bool] = True
+    """Run the chain of a dense model (fewer than
+    :data:`~irl_bench.planning.SPARSE_SOLVE_MIN_STATES` states) as one compiled function
+    (:mod:`irl_bench.algorithms._policy_walk_jit`); False: the NumPy walker, the reference
+    the compiled chain is tested against.  Sparse models always use the NumPy walker."""
+
+
+@dataclasses.dataclass(frozen=True)
+class _Draws:
+    """The chain's random draws, made before it runs, in the order it reads them."""
+
+    coords: IntArray
+    """``[n_steps]`` the coordinate each step moves."""
+    moves: FloatArray
+    """``[n_steps]`` ``+delta`` or ``-delta``."""
+    uniforms: FloatArray
+    """``[n_steps]`` the acceptance uniforms."""
+
+
+def _draw_steps(rng: np.random.Generator, d: int, cfg: BIRLConfig) -> _Draws:
+    n_steps = cfg.burn_in + cfg.n_samples
+    coords = np.empty(n_steps, dtype=np.int64)
+    moves = np.empty(n_steps)
+    uniforms = np.empty(n_steps)
+    for step in range(n_steps):  # one of each per step, as the chain has always drawn them
+        coords[step] = rng.integers(d)
+        moves[step] = cfg.delta if rng.integers(2) else -cfg.delta
+        uniforms[step] = rng.random()
+    return _Draws(coords, moves, uniforms)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Chain:
+    trace: FloatArray
+    """``[n_steps]`` the log posterior after each step."""
+    total: FloatArray
+    """``[d]`` the sum of ``theta`` over the post-burn-in steps."""
+    total_sq: FloatArray
+    best_theta: FloatArray
+    best_log_post: float
+    accepted: int
+    n_policy_switches: int
+    n_inverses: int
+
+
+def _numpy_chain(
+    mdp: TabularMDP, counts: FloatArray, seen: IntArray, theta0: FloatArray, draws: _Draws,
+    cfg: BIRLConfig,
+) -> _Chain:  # fmt: skip
+    """The chain on :class:`~irl_bench.algorithms.policy_walk.PolicyWalker` (any model)."""
+    walker = PolicyWalker(mdp)
+    n_seen = counts.sum(axis=1)[seen]
+    counts_seen = np.ascontiguousarray(counts[seen].T)  # C^T [A, s]
+    d = theta0.size
+    theta = theta0
+    greedy_start = (mdp.expected_features @ theta).argmax(axis=1).astype(np.int64)
+    candidate, q = walker.optimal(theta, walker.start(greedy_start))
+    current = walker.accept(candidate)
+    log_post = _log_likelihood_by_action(q.T[:, seen], counts_seen, n_seen, cfg.alpha)
+    log_post += _log_prior(theta, cfg)
+
+    n_steps = draws.coords.size
+    trace = np.empty(n_steps)  # log posterior after each step
+    total = np.zeros(d)
+    total_sq = np.zeros(d)
+    best_theta, best_log_post = theta.copy(), log_post
+    accepted = 0
+    for step in range(n_steps):
+        proposal = theta.copy()
+        proposal[draws.coords[step]] += draws.moves[step]
+        prior = _log_prior(proposal, cfg)
+        if np.isfinite(prior):
+            candidate, q_new = walker.optimal(proposal, current)
+            likelihood = _log_likelihood_by_action(q_new.T[:, seen], counts_seen, n_seen, cfg.alpha)
+            new_log_post = likelihood + prior
+            if np.log(draws.uniforms[step]) < new_log_post - log_post:
+                theta, log_post = proposal, new_log_post
+                current = walker.accept(candidate)
+                accepted += 1
+                if log_post > best_log_post:
+                    best_theta, best_log_post = theta.copy(), log_post
+        trace[step] = log_post
+        if step >= cfg.burn_in:
+            total += theta
+            total_sq += theta * theta
+    return _Chain(
+        trace, total, total_sq, best_theta, best_log_post, accepted,
+        walker.n_updates, walker.n_inverses,
+    )  # fmt: skip
+
+
+def _compiled_chain(
+    mdp: TabularMDP, counts: FloatArray, seen: IntArray, theta0: FloatArray, draws: _Draws,
+    cfg: BIRLConfig,
+) -> _Chain:  # fmt: skip
+    """The chain as one compiled function (dense models)."""
+    from irl_bench.algorithms._policy_walk_jit import compiled_chain
+
+    sparse = mdp.sparse_transition
+    greedy_start = (mdp.expected_features @ theta0).argmax(axis=1).astype(np.int64)
+    trace, total, total_sq, best_theta, best_log_post, accepted, counters = compiled_chain(
+        mdp.features, sparse.probs, sparse.successors, mdp.expected_features, mdp.gamma,
+        greedy_start, seen, counts[seen].T, counts.sum(axis=1)[seen], cfg.alpha,
+        cfg.prior == "gaussian", cfg.prior_scale, theta0, draws.coords, draws.moves,
+        draws.uniforms, cfg.burn_in,
+    )  # fmt: skip
+    return _Chain(
+        trace, total, total_sq, best_theta, float(best_log_post), int(accepted),
+        int(counters[0]), int(counters[1]),
+    )  # fmt: skip
 
 
 __all__ = ["BIRL", "GREEDY_TOL", "BIRLConfig", "log_likelihood", "successor_features"]
