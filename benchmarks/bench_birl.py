@@ -2,7 +2,10 @@
 
 What ``run``/``sweep`` fit for digiovanni2020: Grid16 (layout 140 by default), the
 paper's four experts, N = 100 demonstrations of T = 20 steps, ``BIRLConfig()`` (2,500
-PolicyWalk steps), one chain per estimate, one BLAS thread.  With ``--reference REV``
+PolicyWalk steps), one chain per estimate, one BLAS thread.  The compiled chain
+(``current``, section 10.5 of docs/protocol.md) is timed beside the NumPy walker it is
+tested against (``numpy``); the first fit of each, which may compile or load Numba's
+cache, is made before the timing and not counted.  With ``--reference REV``
 the ``birl`` module of that git revision (e.g. ``HEAD~1``) is timed too, interleaved
 with the current one on the same chains, and both estimates are compared (the chain
 must be the same: theta bit for bit).  One JSON line per (implementation, data kind) with
@@ -37,6 +40,12 @@ from irl_bench.numerics import one_blas_thread
 TARGET_SECONDS = 0.3
 
 
+class NumpyBIRL(BIRL):
+    """``birl`` on the NumPy walker (the compiled chain's reference)."""
+
+    compiled = False
+
+
 def reference_module(rev: str) -> ModuleType:
     """``irl_bench/algorithms/birl.py`` as of git revision ``rev``, imported beside the current."""
     root = Path(__file__).resolve().parents[1]
@@ -63,7 +72,7 @@ def main() -> None:
     args = parser.parse_args()
 
     mdp = make_mdp(f"Grid16-seed{args.layout}")
-    fits = {"current": BIRL()}
+    fits = {"current": BIRL(), "numpy": NumpyBIRL()}
     if args.reference:
         fits[f"reference {args.reference}"] = reference_module(args.reference).BIRL()
     with one_blas_thread():
@@ -72,6 +81,8 @@ def main() -> None:
             walls: dict[str, list[float]] = {name: [] for name in fits}
             cpus: dict[str, list[float]] = {name: [] for name in fits}
             thetas: dict[str, list[np.ndarray]] = {name: [] for name in fits}
+            for algo in fits.values():  # compile, or load the compiled chain
+                algo.fit(mdp, demos, rng=np.random.default_rng(0))
             load_before = os.getloadavg()[0]
             for r in range(args.repeats):
                 for name, algo in fits.items():

@@ -457,12 +457,10 @@ def test_family_protocols_expand_and_validate(name: str, family: str, cells: int
     validate_protocol(protocol)
     assert len(protocol.cells()) == cells
     baselines = {"true-theta", "random-theta"}  # the runner adds them to every cell
-    # Every built-in algorithm fitted on the model; on ObjectWorld all but birl, whose walk
-    # still costs about 10 s a fit on its 1,024 states (the protocol file says why).  The
+    # Every built-in algorithm fitted on the model (issue 20: birl on ObjectWorld too).  The
     # interactive ones have their own protocol, digiovanni2020-interactive.
-    left_out = {"birl"} if name == "objectworld" else set()
     interactive = {"airl", "gail"}
-    assert set(protocol.algos) == set(BUILTINS) - baselines - left_out - interactive
+    assert set(protocol.algos) == set(BUILTINS) - baselines - interactive
     assert len(protocol.seeds) >= 10 and protocol.trials >= 5  # issues 19 and 20
     assert {make_mdp(protocol.env.format(seed=s)).family for s in protocol.seeds} == {family}
 
