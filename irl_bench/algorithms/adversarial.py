@@ -49,16 +49,13 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.vec_env.base_vec_env import (
-    VecEnv,
-    VecEnvIndices,
-    VecEnvObs,
-    VecEnvStepReturn,
-)
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from irl_bench.algorithms.adversarial_config import AdversarialConfig
 from irl_bench.algorithms.base import EnvFactory
 from irl_bench.demos.dataset import Demonstrations
+from irl_bench.envs.sb3 import SharedVecEnv
+from irl_bench.mdp import MDPError
 from irl_bench.ppo import one_torch_thread
 from irl_bench.type_aliases import FloatArray, IntArray
 
@@ -161,7 +158,7 @@ def preserved_global_rngs() -> Iterator[None]:
         torch.set_rng_state(states[2])
 
 
-class TransitionVecEnv(VecEnv):
+class TransitionVecEnv(SharedVecEnv):
     """A reward-free Gymnasium vector env of a tabular world as an SB3 ``VecEnv`` that
     pays 0 and records each step's ``(s, a, s')`` in :attr:`record` (``[n_steps,
     n_envs]`` arrays, in step order since :meth:`clear`).
@@ -217,7 +214,7 @@ class TransitionVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
-            raise RuntimeError("call step_async(actions) before step_wait()")
+            raise MDPError("call step_async(actions) before step_wait()")
         actions, self._actions = self._actions, None
         obs, _, terminated, truncated, infos = self.venv.step(actions)
         obs = np.asarray(obs, dtype=np.int64).copy()
@@ -247,26 +244,6 @@ class TransitionVecEnv(VecEnv):
                 info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             out.append(info)
         return obs.copy(), np.zeros(self.num_envs, dtype=np.float32), dones, out
-
-    def close(self) -> None:
-        self.venv.close()
-
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        value = getattr(self.venv, attr_name)
-        return [value for _ in self._get_indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise RuntimeError("TransitionVecEnv copies share one environment; set it on .venv")
-
-    def env_method(
-        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kwargs: Any
-    ) -> list[Any]:
-        raise RuntimeError(f"TransitionVecEnv copies share one environment; call {method_name}")
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
 
 
 def policy_table(model: BaseAlgorithm, n_states: int) -> tuple[FloatArray, FloatArray]:

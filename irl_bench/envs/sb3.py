@@ -1,7 +1,7 @@
 """Stable-Baselines3's ``VecEnv`` interface over the native vector env.
 
-SB3 is heavy to import, so nothing in :mod:`irl_bench` imports this module; import it
-where SB3 is used::
+SB3 is heavy to import, so nothing in :mod:`irl_bench` imports this module when it is
+imported (the adversarial fits import it when they run); import it where SB3 is used::
 
     from stable_baselines3 import PPO
     from irl_bench.envs.sb3 import SB3VectorEnv
@@ -33,7 +33,48 @@ from irl_bench.envs.vector import TabularVectorEnv
 from irl_bench.mdp import MDPError
 
 
-class SB3VectorEnv(VecEnv):
+class SharedVecEnv(VecEnv):
+    """What every SB3 ``VecEnv`` over one Gymnasium vector env (:attr:`venv`) of a tabular
+    world shares: its copies share one model, so an attribute is the vector env's for
+    every copy, nothing can be set or called per copy, no copy is wrapped, and there are
+    no images.  :class:`SB3VectorEnv` and the adversarial fits' recording env
+    (:class:`irl_bench.algorithms.adversarial.TransitionVecEnv`) derive from it."""
+
+    venv: VectorEnv
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self.venv, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise MDPError(
+            f"{type(self).__name__} copies share one environment; set attributes on .venv"
+        )
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        raise MDPError(
+            f"{type(self).__name__} copies share one environment; call {method_name} on .venv"
+        )
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
+
+
+class SB3VectorEnv(SharedVecEnv):
     """A :class:`~irl_bench.envs.vector.TabularVectorEnv` (in ``SAME_STEP`` autoreset
     mode), or a Gymnasium ``VectorWrapper`` of one (such as the budgeted env of an
     interactive fit, :mod:`irl_bench.experiment.budget`: its steps go through the
@@ -114,31 +155,3 @@ class SB3VectorEnv(VecEnv):
             for i in np.flatnonzero(present):
                 out[i][key] = values[i].item()
         return out
-
-    def close(self) -> None:
-        self.venv.close()
-
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        # The copies share one model: every copy's attribute is the vector env's.
-        value = getattr(self.venv, attr_name)
-        return [value for _ in self._get_indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise MDPError("SB3VectorEnv copies share one environment; set attributes on .venv")
-
-    def env_method(
-        self,
-        method_name: str,
-        *method_args: Any,
-        indices: VecEnvIndices = None,
-        **method_kwargs: Any,
-    ) -> list[Any]:
-        raise MDPError(f"SB3VectorEnv copies share one environment; call {method_name} on .venv")
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
