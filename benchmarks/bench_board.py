@@ -43,7 +43,7 @@ import numpy as np
 
 from irl_bench.algorithms.registry import BUILTINS
 from irl_bench.experiment.cells import Cell, Protocol
-from irl_bench.experiment.protocol import available_protocols, load_protocol
+from irl_bench.experiment.protocol import available_protocols, load_protocol, protocol_of_file
 from irl_bench.experiment.runner import execute_run, prepare
 from irl_bench.results import read_results
 
@@ -83,12 +83,9 @@ def committed_algorithms(protocol: Protocol, runs: Path) -> set[str]:
     """The estimators with committed rows on ``protocol``'s cells: its own files
     (``<protocol>.csv.gz``, ``<protocol>-<algos>.csv.gz``; not those of a protocol whose
     name only starts like it, such as digiovanni2020-interactive)."""
-    longer = [n for n in available_protocols() if n.startswith(protocol.name + "-")]
     found: set[str] = set()
     for path in sorted(runs.glob(f"{protocol.name}*.csv.gz")):
-        stem = path.name.split(".")[0]
-        mine = stem == protocol.name or stem.startswith(protocol.name + "-")
-        if not mine or any(stem == n or stem.startswith(n + "-") for n in longer):
+        if protocol_of_file(path) != protocol.name:
             continue
         frame = read_results(path)
         found |= set(frame["algo"].astype(str))

@@ -17,6 +17,7 @@ from irl_bench.experiment.protocol import (
     available_protocols,
     cell_seed,
     load_protocol,
+    protocol_of_file,
     setting_label,
 )
 
@@ -186,3 +187,13 @@ def test_setting_label_names_changes_from_the_paper_defaults():
     assert setting_label(100, 0.01, 5.0, 0.0) == "sigma2=5"
     assert setting_label(20, 0.01, 0.1, -1.0) == "N=20,mu0=-1"
     assert setting_label(100, 0.05, 0.1, 0.0) == "omega=0.05"
+
+
+def test_a_results_file_belongs_to_the_longest_protocol_name_that_fits():
+    assert protocol_of_file("leaderboard/runs/digiovanni2020.csv.gz") == "digiovanni2020"
+    assert protocol_of_file("digiovanni2020-birl.csv.gz") == "digiovanni2020"
+    assert protocol_of_file("digiovanni2020-interactive.csv.gz") == "digiovanni2020-interactive"
+    assert protocol_of_file("digiovanni2020-interactive-airl.csv") == "digiovanni2020-interactive"
+    assert protocol_of_file("objectworld-birl.csv.gz") == "objectworld"
+    assert protocol_of_file("digiovanni2020x.csv.gz") is None
+    assert protocol_of_file("other.csv.gz") is None

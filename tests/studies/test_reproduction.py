@@ -23,7 +23,7 @@ import pytest
 
 from irl_bench.envs import make_mdp
 from irl_bench.evaluation import POLICY_METRICS, greedy_policies
-from irl_bench.experiment.protocol import available_protocols, load_protocol
+from irl_bench.experiment.protocol import load_protocol, protocol_of_file
 from irl_bench.experiment.sweep import run_cell
 from irl_bench.numerics import CROSS_MACHINE_RTOL, POLICY_METRIC_RTOL, close
 from irl_bench.reports.leaderboard import write_leaderboard
@@ -59,9 +59,8 @@ def test_the_committed_results_are_small() -> None:
     assert RESULTS.stat().st_size < 10 * 2**20
     sizes: dict[str, int] = {}
     for path in (LEADERBOARD / "runs").glob("*.csv.gz"):
-        stem = path.name.split(".")[0]
-        names = [n for n in available_protocols() if stem == n or stem.startswith(n + "-")]
-        protocol = max(names, key=len)
+        protocol = protocol_of_file(path)
+        assert protocol is not None, path.name
         sizes[protocol] = sizes.get(protocol, 0) + path.stat().st_size
     assert {"digiovanni2020", "garnet", "objectworld"} <= set(sizes)
     for protocol, size in sizes.items():
@@ -74,11 +73,9 @@ def test_every_added_file_holds_whole_cells_of_a_protocol() -> None:
     each (cell, algorithm) with trials 0..J-1 exactly once."""
     for path in sorted((LEADERBOARD / "runs").glob("*.csv.gz")):
         frame = read_results(path)
-        # <protocol>.csv.gz or <protocol>-<algo>.csv.gz; the longest protocol name that
-        # fits wins (digiovanni2020-interactive before digiovanni2020).
-        stem = path.name.split(".")[0]
-        names = [n for n in available_protocols() if stem == n or stem.startswith(n + "-")]
-        protocol = load_protocol(max(names, key=len))
+        name = protocol_of_file(path)
+        assert name is not None, path.name
+        protocol = load_protocol(name)
         ids = {c.id for c in protocol.cells()}
         assert set(frame["run_id"]) == ids, path.name
         assert not frame.duplicated(["run_id", "trial", "algo"]).any(), path.name
