@@ -16,7 +16,10 @@ gives the same chain as the NumPy walker: the two differ in rounding (about 1e-1
 ``Q``), far below any accept threshold or :data:`GREEDY_TOL`.  A test compares their
 ``theta`` on several layouts and data kinds.
 
-Nothing here calls LAPACK or assigns to array slices: in Numba 0.68 ``np.linalg.solve``
+``M`` is kept transposed, as the NumPy walker keeps it, so that every column of ``M`` a
+Woodbury step reads is a contiguous row.  Nothing here calls BLAS or LAPACK or assigns to
+array slices (a BLAS product for the folding was tried: its thread pool's overhead made
+the chain slower, 0.29 against 0.27 s CPU): in Numba 0.68 ``np.linalg.solve``
 and 2-D slice assignment each cost several seconds of compilation, so small systems are
 solved by :func:`_solve` and inverses formed by :func:`_invert`.  Compiling everything
 takes about 5 to 10 s of CPU once per machine; later processes load it from the cache.
@@ -126,23 +129,24 @@ def _invert(a, right):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _fresh(policy, probs, succ, arrivals, gamma, m, b, f, t, psi):  # type: ignore[no-untyped-def]
-    """Evaluate ``policy`` from scratch into ``m, b, f, t`` (in place)."""
+def _fresh(policy, probs, succ, arrivals, gamma, mt, b, f, t, psi):  # type: ignore[no-untyped-def]
+    """Evaluate ``policy`` from scratch into ``mt = M^T, b, f, t`` (in place)."""
     n_states, _, n_succ = probs.shape
-    system = np.eye(n_states)
+    d = b.shape[1]
+    system_t = np.eye(n_states)  # (I - gamma P_pi)^T, whose inverse is M^T
     for s in range(n_states):
         a = policy[s]
         for j in range(n_succ):
-            system[s, succ[s, j]] -= gamma * probs[s, a, j]
-        for c in range(b.shape[1]):
+            system_t[succ[s, j], s] -= gamma * probs[s, a, j]
+        for c in range(d):
             b[s, c] = arrivals[s, a, c]
-    _invert(system, m)
-    d = b.shape[1]
+    _invert(system_t, mt)
     for s in range(n_states):
         for c in range(d):
             f[s, c] = 0.0
-        for r in range(n_states):
-            w = m[s, r]
+    for r in range(n_states):  # F = M B: f[s] += M[s, r] b[r] = mt[r, s] b[r]
+        for s in range(n_states):
+            w = mt[r, s]
             if w != 0.0:
                 for c in range(d):
                     f[s, c] += w * b[r, c]
@@ -159,19 +163,21 @@ def _targets(gamma, f, t, psi):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _q_map(target, probs, succ, q):  # type: ignore[no-untyped-def]
-    """``q[a, s] = sum_j P[s, a, j] target[succ[s, j]]``."""
-    n_states, n_actions, n_succ = probs.shape
+def _q_map(target, probs_t, succ, q):  # type: ignore[no-untyped-def]
+    """``q[s, a] = sum_j P[s, a, j] target[succ[s, j]]``, from ``probs_t [S, n, A]`` (the
+    inner loop runs over the actions, contiguous; the sum over ``j`` keeps its order)."""
+    n_states, n_succ, n_actions = probs_t.shape
     for s in range(n_states):
         for a in range(n_actions):
-            total = 0.0
-            for j in range(n_succ):
-                total += probs[s, a, j] * target[succ[s, j]]
-            q[a, s] = total
+            q[s, a] = 0.0
+        for j in range(n_succ):
+            value = target[succ[s, j]]
+            for a in range(n_actions):
+                q[s, a] += probs_t[s, j, a] * value
 
 
 @numba.njit(cache=True)
-def _woodbury(policy, base_policy, changed, m, b, f, probs, succ, arrivals, gamma):  # type: ignore[no-untyped-def]
+def _woodbury(policy, base_policy, changed, mt, b, f, probs, succ, arrivals, gamma):  # type: ignore[no-untyped-def]
     """Shift ``X [k, d]`` (``F' = F + M[:, K] X``), core ``I + W_K [k, k]`` and changed
     rows ``dP [k, n]`` of ``policy``, which differs from the evaluated ``base_policy`` in
     the states ``changed``."""
@@ -194,7 +200,7 @@ def _woodbury(policy, base_policy, changed, m, b, f, probs, succ, arrivals, gamm
         for col in range(k):
             total = 0.0
             for j in range(n_succ):
-                total += step[i, j] * m[succ[s, j], changed[col]]
+                total += step[i, j] * mt[changed[col], succ[s, j]]  # M[succ, K_col]
             core[i, col] += total
     # rhs = dP F[succ K] + W_K D, with W_K = core - I
     for i in range(k):
@@ -211,35 +217,48 @@ def _woodbury(policy, base_policy, changed, m, b, f, probs, succ, arrivals, gamm
 
 
 @numba.njit(cache=True)
-def _fold(changed, shift, core, step, policy, m, b, f, t, probs, succ, arrivals, gamma, psi):  # type: ignore[no-untyped-def]
-    """Fold an evaluated change into the anchor ``m, b, f, t`` (in place):
+def _fold(changed, shift, core, step, policy, mt, b, f, t, probs, succ, arrivals, gamma, psi):  # type: ignore[no-untyped-def]
+    """Fold an evaluated change into the anchor ``mt = M^T, b, f, t`` (in place):
     ``M' = M - M_K core^{-1} dP M``, ``F' = F + M_K X``."""
-    n_states = m.shape[0]
+    n_states = mt.shape[0]
     k = changed.size
     n_succ = probs.shape[2]
     d = b.shape[1]
-    columns = np.empty((n_states, k))
-    for s in range(n_states):
-        for col in range(k):
-            columns[s, col] = m[s, changed[col]]
-    rows = np.zeros((k, n_states))  # dP M, the changed rows applied to M
-    for i in range(k):
-        s = changed[i]
-        for j in range(n_succ):
-            w = step[i, j]
-            if w != 0.0:
-                source = succ[s, j]
-                for col in range(n_states):
-                    rows[i, col] += w * m[source, col]
-    update = _solve(core, rows)  # [k, S]
-    for s in range(n_states):
-        for col in range(k):
-            c = columns[s, col]
+    columns_t = np.empty((k, n_states))  # M[:, K]^T, rows of mt
+    for col in range(k):
+        source = changed[col]
+        for s in range(n_states):
+            columns_t[col, s] = mt[source, s]
+    rows = np.zeros((k, n_states))  # dP M: rows[i, r] = sum_j dP[i, j] M[succ[K_i, j], r]
+    for r in range(n_states):
+        for i in range(k):
+            s = changed[i]
+            total = 0.0
+            for j in range(n_succ):
+                total += step[i, j] * mt[r, succ[s, j]]
+            rows[i, r] = total
+    update = _solve(core, rows)  # U = core^{-1} dP M [k, S]; M' = M - M_K U
+    quads = k - k % 4
+    for r in range(n_states):  # mt[r] -= sum_col U[col, r] M_K^T[col], four columns a pass
+        for col in range(0, quads, 4):
+            u0, u1 = update[col, r], update[col + 1, r]
+            u2, u3 = update[col + 2, r], update[col + 3, r]
+            for s in range(n_states):
+                mt[r, s] -= (
+                    u0 * columns_t[col, s] + u1 * columns_t[col + 1, s]
+                    + u2 * columns_t[col + 2, s] + u3 * columns_t[col + 3, s]
+                )  # fmt: skip
+        for col in range(quads, k):
+            u = update[col, r]
+            if u != 0.0:
+                for s in range(n_states):
+                    mt[r, s] -= u * columns_t[col, s]
+    for col in range(k):
+        for s in range(n_states):
+            c = columns_t[col, s]
             if c != 0.0:
-                for r in range(n_states):
-                    m[s, r] -= c * update[col, r]
-            for c2 in range(d):
-                f[s, c2] += c * shift[col, c2]
+                for c2 in range(d):
+                    f[s, c2] += c * shift[col, c2]
     for i in range(k):
         s = changed[i]
         for c in range(d):
@@ -249,17 +268,18 @@ def _fold(changed, shift, core, step, policy, m, b, f, t, probs, succ, arrivals,
 
 @numba.njit(cache=True)
 def _log_likelihood(q, seen, counts_t, n_seen, alpha):  # type: ignore[no-untyped-def]
-    """``sum C[s, a] (alpha Q[s, a] - log sum_b exp(alpha Q[s, b]))`` over the seen states."""
-    n_actions = q.shape[0]
+    """``sum C[s, a] (alpha Q[s, a] - log sum_b exp(alpha Q[s, b]))`` over the seen states
+    (``q [S, A]``, ``counts_t [A, seen]``)."""
+    n_actions = q.shape[1]
     total = 0.0
     for i in range(seen.size):
         s = seen[i]
-        top = alpha * q[0, s]
+        top = alpha * q[s, 0]
         for a in range(1, n_actions):
-            top = max(top, alpha * q[a, s])
+            top = max(top, alpha * q[s, a])
         norm = 0.0
         for a in range(n_actions):
-            z = alpha * q[a, s]
+            z = alpha * q[s, a]
             norm += np.exp(z - top)
             total += counts_t[a, i] * z
         total -= n_seen[i] * (top + np.log(norm))
@@ -272,11 +292,16 @@ def _chain(  # type: ignore[no-untyped-def]
     gaussian, prior_scale, theta0, coords, moves, uniforms, burn_in,
     greedy_tol, lookahead, max_change, refresh,
 ):  # fmt: skip
-    n_states, n_actions, _ = probs.shape
+    n_states, n_actions, n_succ = probs.shape
     d = psi.shape[1]
     n_steps = coords.size
+    probs_t = np.empty((n_states, n_succ, n_actions))  # P[s, a, j] as [s, j, a]
+    for s in range(n_states):
+        for j in range(n_succ):
+            for a in range(n_actions):
+                probs_t[s, j, a] = probs[s, a, j]
     limit = min(max_change, n_states // 4)
-    # the anchor: the chain's policy, evaluated
+    # the anchor: the chain's policy, evaluated (m holds M^T: a column of M is a row)
     policy = start_policy.copy()
     m = np.empty((n_states, n_states))
     b = np.empty((n_states, d))
@@ -288,8 +313,8 @@ def _chain(  # type: ignore[no-untyped-def]
     b2 = np.empty((n_states, d))
     f2 = np.empty((n_states, d))
     t2 = np.empty((n_states, d))
-    q = np.empty((n_actions, n_states))
-    q_next = np.empty((n_actions, n_states))
+    q = np.empty((n_states, n_actions))
+    q_next = np.empty((n_states, n_actions))
     target = np.empty(n_states)
     base_target = np.empty(n_states)
     reward = np.empty(n_states)
@@ -342,13 +367,13 @@ def _chain(  # type: ignore[no-untyped-def]
             _copy(base_target, target)
             have_reward = False
             while True:
-                _q_map(target, probs, succ, q)
+                _q_map(target, probs_t, succ, q)
                 improving = False
                 for s in range(n_states):
-                    top = q[0, s]
+                    top = q[s, 0]
                     for a in range(1, n_actions):
-                        top = max(top, q[a, s])
-                    if top > q[candidate[s], s] + greedy_tol:
+                        top = max(top, q[s, a])
+                    if top > q[s, candidate[s]] + greedy_tol:
                         improving = True
                         break
                 if not improving:
@@ -364,18 +389,18 @@ def _chain(  # type: ignore[no-untyped-def]
                         have_reward = True
                     for _ in range(lookahead):
                         for s in range(n_states):
-                            top = q[0, s]
+                            top = q[s, 0]
                             for a in range(1, n_actions):
-                                top = max(top, q[a, s])
+                                top = max(top, q[s, a])
                             target[s] = reward[s] + gamma * top
-                        _q_map(target, probs, succ, q_next)
+                        _q_map(target, probs_t, succ, q_next)
                         q, q_next = q_next, q
                 for s in range(n_states):
-                    best, top = 0, q[0, s]
+                    best, top = 0, q[s, 0]
                     for a in range(1, n_actions):
-                        if q[a, s] > top:
-                            best, top = a, q[a, s]
-                    if top > q[candidate[s], s] + greedy_tol:
+                        if q[s, a] > top:
+                            best, top = a, q[s, a]
+                    if top > q[s, candidate[s]] + greedy_tol:
                         candidate[s] = best
                 base = policy2 if on_fresh else policy
                 n_changed = 0
@@ -408,12 +433,12 @@ def _chain(  # type: ignore[no-untyped-def]
                     shift, core, steps = _woodbury(
                         candidate, policy2, changed, m2, b2, f2, probs, succ, arrivals, gamma
                     )
-                    anchor_m = m2
+                    anchor_mt = m2
                 else:
                     shift, core, steps = _woodbury(
                         candidate, policy, changed, m, b, f, probs, succ, arrivals, gamma
                     )
-                    anchor_m = m
+                    anchor_mt = m
                 for col in range(n_changed):
                     weight = 0.0
                     for c in range(d):
@@ -421,7 +446,7 @@ def _chain(  # type: ignore[no-untyped-def]
                     weight *= gamma
                     kcol = changed[col]
                     for s in range(n_states):
-                        target[s] += weight * anchor_m[s, kcol]
+                        target[s] += weight * anchor_mt[kcol, s]  # M[s, K_col]
             new_log_post = _log_likelihood(q, seen, counts_t, n_seen, alpha) + prior
             if step < 0 or np.log(uniforms[step]) < new_log_post - log_post:
                 _copy(proposal, theta)

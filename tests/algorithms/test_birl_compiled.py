@@ -99,7 +99,7 @@ def test_two_thousand_foldings_keep_the_exact_inverse_and_values() -> None:
         policy = new
     p_pi = mdp.transition[np.arange(n), policy]
     exact = np.linalg.inv(np.eye(n) - mdp.gamma * p_pi)
-    np.testing.assert_allclose(m, exact, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(m, exact.T, rtol=0, atol=1e-10)  # the walker keeps M^T
     values = exact @ (p_pi @ psi)
     np.testing.assert_allclose(f, values, rtol=0, atol=1e-9)
     np.testing.assert_allclose(t, psi + mdp.gamma * values, rtol=0, atol=1e-9)
