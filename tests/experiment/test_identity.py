@@ -18,7 +18,8 @@ from irl_bench.results import append_rows, read_results
 from irl_bench.results.identity import config_digest
 
 REPO = Path(__file__).resolve().parents[2]
-COMMITTED = REPO / "leaderboard" / "runs" / "objectworld.csv.gz"
+#: The objectworld protocol's committed files (birl's rows are a file of their own).
+COMMITTED = sorted((REPO / "leaderboard" / "runs").glob("objectworld*.csv.gz"))
 RUN = ["--env", "Grid16-seed140", "--n", "3", "--horizon", "4", "--trials", "2"]
 
 
@@ -37,6 +38,14 @@ def test_digest_reads_only_how_the_estimate_was_fitted() -> None:
     assert config_digest({**config, "revision": 2}) != digest
 
 
+def _committed_present(cells: list[Any], expected: dict[str, Any]) -> dict[str, set[Any]]:
+    present: dict[str, set[Any]] = {cell.id: set() for cell in cells}
+    for path in COMMITTED:
+        for cell_id, keys in rows_present(path, cells, expected).items():
+            present[cell_id] |= keys
+    return present
+
+
 def _cells(configs: dict[str, Any] | None = None) -> list[Any]:
     protocol = load_protocol("objectworld")
     if configs is not None:
@@ -47,14 +56,14 @@ def _cells(configs: dict[str, Any] | None = None) -> list[Any]:
 def test_committed_rows_resume_with_the_default_configs() -> None:
     cells = _cells()
     expected = {cell.id: expected_keys(cell) for cell in cells}
-    present = rows_present(COMMITTED, cells, expected)
+    present = _committed_present(cells, expected)
     assert all(present[cell.id] == expected[cell.id] for cell in cells)
 
 
 def test_committed_rows_do_not_complete_a_cell_of_another_config() -> None:
     cells = _cells({"meirl-det": {"log_z": "exact"}})
     expected = {cell.id: expected_keys(cell) for cell in cells}
-    present = rows_present(COMMITTED, cells, expected)
+    present = _committed_present(cells, expected)
     for cell in cells:
         missing = expected[cell.id] - present[cell.id]
         assert {algo for _, algo, _ in missing} == {"meirl-det"}
