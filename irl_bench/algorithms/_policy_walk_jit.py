@@ -22,7 +22,8 @@ array slices (a BLAS product for the folding was tried: its thread pool's overhe
 the chain slower, 0.29 against 0.27 s CPU): in Numba 0.68 ``np.linalg.solve``
 and 2-D slice assignment each cost several seconds of compilation, so small systems are
 solved by :func:`_solve` and inverses formed by :func:`_invert`.  Compiling everything
-takes about 5 to 10 s of CPU once per machine; later processes load it from the cache.
+took 20 s of CPU once per machine (measured at load 2.7); later processes load it from the
+cache.
 
 The random draws are made beforehand by the caller, in the order the NumPy chain makes
 them, so both read the same stream.
