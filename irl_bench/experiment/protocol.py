@@ -205,10 +205,8 @@ def available_protocols() -> list[str]:
 
 
 def protocol_of_file(path: str | Path) -> str | None:
-    """The protocol a committed results file belongs to: ``<protocol>.csv[.gz]`` or
-    ``<protocol>-<algos>.csv[.gz]``, the longest packaged protocol name that fits
-    (``digiovanni2020-interactive-airl`` is digiovanni2020-interactive's, not
-    digiovanni2020's); None if no name fits."""
+    """The protocol of a results file ``<protocol>[-<algos>].csv[.gz]``: the longest
+    packaged protocol name that fits, or None."""
     stem = Path(path).name.split(".")[0]
     names = [n for n in available_protocols() if stem == n or stem.startswith(n + "-")]
     return max(names, key=len) if names else None
