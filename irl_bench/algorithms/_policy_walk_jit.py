@@ -494,7 +494,10 @@ def compiled_chain(
 ):  # type: ignore[no-untyped-def]  # fmt: skip
     """Run :func:`_chain` with the walker's constants (read when called, so that a
     change of :data:`~irl_bench.algorithms.policy_walk.LOOKAHEAD` reaches both chains)."""
-    c = np.ascontiguousarray
+
+    def c(x: object, dtype: type) -> np.ndarray:  # a writable copy: one specialisation
+        return np.array(x, dtype=dtype, order="C", copy=True)  # (read-only arrays are another)
+
     return _chain(
         c(psi, dtype=np.float64), c(probs, dtype=np.float64), c(succ, dtype=np.int64),
         c(arrivals, dtype=np.float64), float(gamma), c(start_policy, dtype=np.int64),
@@ -504,3 +507,29 @@ def compiled_chain(
         int(burn_in), policy_walk.GREEDY_TOL, policy_walk.LOOKAHEAD, policy_walk.MAX_CHANGE,
         REFRESH_FOLDS,
     )  # fmt: skip
+
+
+def warm_up() -> float:
+    """Compile the chain (or load it from Numba's cache) on a tiny model; the seconds it
+    took.  ``python -m irl_bench.algorithms._policy_walk_jit`` runs it, so that a machine
+    can pay the compilation before its first fit (CI does, before the tests)."""
+    import time
+
+    start = time.perf_counter()
+    n_states, n_actions, n_succ, d = 4, 2, 2, 2
+    probs = np.full((n_states, n_actions, n_succ), 0.5)
+    succ = (np.arange(n_states)[:, None] + np.arange(n_succ)[None, :]) % n_states
+    psi = np.eye(n_states, d)
+    arrivals = np.einsum("san,snd->sad", probs, psi[succ])
+    seen = np.arange(n_states)
+    counts_t = np.ones((n_actions, n_states))
+    compiled_chain(
+        psi, probs, succ, arrivals, 0.9, np.zeros(n_states, dtype=np.int64), seen, counts_t,
+        counts_t.sum(axis=0), 1.0, True, 1.0, np.zeros(d), np.array([0, 1]),
+        np.array([0.1, -0.1]), np.array([0.5, 0.5]), 1,
+    )  # fmt: skip
+    return time.perf_counter() - start
+
+
+if __name__ == "__main__":
+    print(f"birl's compiled chain ready in {warm_up():.1f} s (cache: {numba.config.CACHE_DIR})")  # type: ignore[attr-defined]
