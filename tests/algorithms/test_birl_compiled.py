@@ -79,9 +79,9 @@ def test_two_thousand_foldings_keep_the_exact_inverse_and_values() -> None:
     and compare them with the policy's exact evaluation."""
     mdp = make_mdp(140)
     sparse = mdp.sparse_transition
-    probs, succ = sparse.probs, sparse.successors
-    psi = np.ascontiguousarray(mdp.features)
-    arrivals = np.ascontiguousarray(mdp.expected_features)
+    # writable copies, as the chain passes them: the specialisation the chain compiled
+    probs, succ = np.array(sparse.probs), np.array(sparse.successors, dtype=np.int64)
+    psi, arrivals = np.array(mdp.features), np.array(mdp.expected_features)
     n, d = mdp.n_states, psi.shape[1]
     rng = np.random.default_rng(7)
     policy = rng.integers(mdp.n_actions, size=n)
