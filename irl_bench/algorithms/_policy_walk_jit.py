@@ -60,6 +60,23 @@ def _copy(source, out):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
+def _pivot(a, b, col):  # type: ignore[no-untyped-def]
+    """Partial pivoting: swap the row of ``a`` with the largest ``|a[row, col]|``
+    (``row >= col``) into row ``col``, in ``a`` and ``b`` alike."""
+    pivot = col
+    for row in range(col + 1, a.shape[0]):
+        if abs(a[row, col]) > abs(a[pivot, col]):
+            pivot = row
+    if a[pivot, col] == 0.0:
+        raise np.linalg.LinAlgError("singular system")
+    if pivot != col:
+        for c in range(a.shape[1]):
+            a[col, c], a[pivot, c] = a[pivot, c], a[col, c]
+        for c in range(b.shape[1]):
+            b[col, c], b[pivot, c] = b[pivot, c], b[col, c]
+
+
+@numba.njit(cache=True)
 def _solve(a, rhs):  # type: ignore[no-untyped-def]
     """``a^{-1} rhs`` for a small ``[k, k]`` ``a`` by Gaussian elimination with partial
     pivoting (``np.linalg.solve`` costs about ten seconds of compilation)."""
@@ -68,17 +85,7 @@ def _solve(a, rhs):  # type: ignore[no-untyped-def]
     out = rhs.copy()
     width = out.shape[1]
     for col in range(k):
-        pivot = col
-        for row in range(col + 1, k):
-            if abs(lu[row, col]) > abs(lu[pivot, col]):
-                pivot = row
-        if lu[pivot, col] == 0.0:
-            raise np.linalg.LinAlgError("singular Woodbury core")
-        if pivot != col:
-            for c in range(k):
-                lu[col, c], lu[pivot, c] = lu[pivot, c], lu[col, c]
-            for c in range(width):
-                out[col, c], out[pivot, c] = out[pivot, c], out[col, c]
+        _pivot(lu, out, col)
         for row in range(col + 1, k):
             factor = lu[row, col] / lu[col, col]
             if factor != 0.0:
@@ -106,16 +113,7 @@ def _invert(a, right):  # type: ignore[no-untyped-def]
         for c in range(n):
             right[row, c] = 1.0 if row == c else 0.0
     for col in range(n):
-        pivot = col
-        for row in range(col + 1, n):
-            if abs(left[row, col]) > abs(left[pivot, col]):
-                pivot = row
-        if left[pivot, col] == 0.0:
-            raise np.linalg.LinAlgError("singular policy system")
-        if pivot != col:
-            for c in range(n):
-                left[col, c], left[pivot, c] = left[pivot, c], left[col, c]
-                right[col, c], right[pivot, c] = right[pivot, c], right[col, c]
+        _pivot(left, right, col)
         scale = 1.0 / left[col, col]
         for c in range(n):
             left[col, c] *= scale
