@@ -131,9 +131,12 @@ class BIRL(IRLAlgorithm[BIRLConfig]):
         theta0 = _draw_prior(rng, d, cfg)
         draws = _draw_steps(rng, d, cfg)
         compiled = self.compiled and n_states < SPARSE_SOLVE_MIN_STATES
-        chain = (_compiled_chain if compiled else _numpy_chain)(
-            mdp, counts, seen, theta0, draws, cfg
-        )
+        if compiled:
+            chain = _compiled_chain(mdp, counts, seen, theta0, draws, cfg)
+        else:
+            chain = _numpy_chain(
+                mdp, counts, seen, theta0, draws, cfg, reuse=self.reuse_likelihoods
+            )  # fmt: skip
         mean = chain.total / cfg.n_samples
         sd = np.sqrt(np.maximum(chain.total_sq / cfg.n_samples - mean * mean, 0.0))
         n_steps = cfg.burn_in + cfg.n_samples
@@ -159,6 +162,16 @@ class BIRL(IRLAlgorithm[BIRLConfig]):
     :data:`~irl_bench.planning.SPARSE_SOLVE_MIN_STATES` states) as one compiled function
     (:mod:`irl_bench.algorithms._policy_walk_jit`); False: the NumPy walker, the reference
     the compiled chain is tested against.  Sparse models always use the NumPy walker."""
+
+    reuse_likelihoods: ClassVar[bool] = True
+    """NumPy walker: remember the log likelihood of every proposed ``theta`` (by its exact
+    bytes) and reuse it when the same ``theta`` is proposed again.  The likelihood is a
+    function of ``theta`` alone, and a rejected proposal leaves the chain as it was, so
+    the chain makes the same decisions; only the path to ``Q*`` differs, in its rounding
+    (about 1e-12).  A chain on the lattice ``theta0 + delta Z^d`` proposes few distinct
+    points: on ObjectWorld's four features, some 270 of 2,500 proposals.  False: a policy
+    iteration for every proposal (the compiled chain's arithmetic, which the tests compare
+    against)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,9 +214,14 @@ class _Chain:
 
 def _numpy_chain(
     mdp: TabularMDP, counts: FloatArray, seen: IntArray, theta0: FloatArray, draws: _Draws,
-    cfg: BIRLConfig,
+    cfg: BIRLConfig, *, reuse: bool = True,
 ) -> _Chain:  # fmt: skip
-    """The chain on :class:`~irl_bench.algorithms.policy_walk.PolicyWalker` (any model)."""
+    """The chain on :class:`~irl_bench.algorithms.policy_walk.PolicyWalker` (any model).
+
+    With ``reuse``, a proposal whose ``theta`` (its exact bytes) was proposed before gets
+    the log likelihood computed then instead of a new policy iteration (see
+    :attr:`BIRL.reuse_likelihoods`).
+    """
     walker = PolicyWalker(mdp)
     n_seen = counts.sum(axis=1)[seen]
     counts_seen = np.ascontiguousarray(counts[seen].T)  # C^T [A, s]
@@ -221,16 +239,27 @@ def _numpy_chain(
     total_sq = np.zeros(d)
     best_theta, best_log_post = theta.copy(), log_post
     accepted = 0
+    known: dict[bytes, float] = {}  # log likelihood by the bytes of theta (reuse_likelihoods)
     for step in range(n_steps):
         proposal = theta.copy()
         proposal[draws.coords[step]] += draws.moves[step]
         prior = _log_prior(proposal, cfg)
         if np.isfinite(prior):
-            candidate, q_new = walker.optimal(proposal, current)
-            likelihood = _log_likelihood_by_action(q_new.T[:, seen], counts_seen, n_seen, cfg.alpha)
+            key = proposal.tobytes()
+            likelihood = known.get(key)
+            candidate = None
+            if likelihood is None:
+                candidate, q_new = walker.optimal(proposal, current)
+                likelihood = _log_likelihood_by_action(
+                    q_new.T[:, seen], counts_seen, n_seen, cfg.alpha
+                )  # fmt: skip
+                if reuse:
+                    known[key] = likelihood
             new_log_post = likelihood + prior
             if np.log(draws.uniforms[step]) < new_log_post - log_post:
                 theta, log_post = proposal, new_log_post
+                if candidate is None:  # a reused likelihood: the policy is found again
+                    candidate, _ = walker.optimal(proposal, current)
                 current = walker.accept(candidate)
                 accepted += 1
                 if log_post > best_log_post:

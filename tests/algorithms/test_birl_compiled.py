@@ -14,9 +14,16 @@ from irl_bench.mdp import TabularMDP
 
 
 class NumpyBIRL(BIRL):
-    """The reference: the same fit on the NumPy walker."""
+    """The reference: the same fit on the NumPy walker, a policy iteration per proposal."""
 
     compiled = False
+    reuse_likelihoods = False
+
+
+class ReusingBIRL(NumpyBIRL):
+    """The NumPy walker as sparse models run it: likelihoods of repeated proposals reused."""
+
+    reuse_likelihoods = True
 
 
 def _pair(mdp: TabularMDP, kind: str, n_demos: int, cfg: BIRLConfig, seed: int) -> None:
@@ -49,6 +56,29 @@ def test_compiled_chain_is_the_numpy_chain_on_grid16() -> None:
 @pytest.mark.parametrize("kind", ["myopic", "boltzmann"])
 def test_compiled_chain_is_the_numpy_chain_at_the_papers_defaults(layout: int, kind: str) -> None:
     _pair(make_mdp(layout), kind, 100, BIRLConfig(), seed=layout)
+
+
+def _reuse_pair(mdp: TabularMDP, kind: str, n_demos: int, cfg: BIRLConfig, seed: int) -> None:
+    demos = generate_demonstrations(mdp, kind, n_demos, rng=np.random.default_rng(seed))
+    reused = ReusingBIRL(cfg).fit(mdp, demos, rng=np.random.default_rng(seed + 1))
+    plain = NumpyBIRL(cfg).fit(mdp, demos, rng=np.random.default_rng(seed + 1))
+    # the same decisions on the same draws: theta is the same sum of the same grid moves
+    assert np.array_equal(reused.theta, plain.theta)
+    assert np.array_equal(reused.params["theta_map"], plain.params["theta_map"])
+    assert reused.params["acceptance_rate"] == plain.params["acceptance_rate"]
+    np.testing.assert_allclose(reused.objective, plain.objective, rtol=1e-12, atol=1e-9)
+    # and it did reuse: fewer policy iterations for the same chain
+    assert reused.params["n_policy_switches"] < plain.params["n_policy_switches"]
+
+
+def test_reused_likelihoods_give_the_same_chain_on_a_dense_model() -> None:
+    _reuse_pair(make_mdp("Garnet-seed0"), "myopic", 20, BIRLConfig(n_samples=600), seed=3)
+
+
+def test_reused_likelihoods_give_the_same_chain_on_objectworld() -> None:
+    # the sparse walker (1,024 states): the model the reuse is for
+    mdp = make_mdp("ObjectWorld[features=continuous]-seed0-v1")
+    _reuse_pair(mdp, "boltzmann", 20, BIRLConfig(n_samples=300, burn_in=50), seed=5)
 
 
 def test_sparse_models_keep_the_numpy_walker() -> None:
