@@ -214,9 +214,11 @@ def em_objective(
     theta, alpha = params["theta"], params["alpha"]
     sigma2, phi = params["sigma2"], params["phi"]
     e, n, onehot = stats.cell_expert, stats.cell_count, stats.cell_onehot
-    r_s = stats.cell_phi @ theta  # R(s, .) of each cell, [C, A]
+    # R(s, .) of each cell, [C, A], from R of each state (the same products and sums as
+    # cell_phi @ theta, S instead of C rows of them)
+    r_s = (stats.phi @ theta)[stats.cell_state]
     r_a = stats.cell_phi_taken @ theta  # R(s, a_t), [C]
-    mu = (stats.cell_eta * alpha[e]).sum(axis=1)
+    mu = (stats.eta * alpha[:, None, :]).sum(axis=2)[e, stats.cell_state]  # alpha_i . eta(s)
     s2 = sigma2[e]
     var = s2 + phi[e, 1]
     sd = np.sqrt(var)
@@ -226,7 +228,7 @@ def em_objective(
     # exp(beta_k R_a - max_a beta_k R_a): the max is beta_k times R_max or R_min
     r_hi, r_lo = r_s.max(axis=1), r_s.min(axis=1)
     shift = np.where(beta > 0, beta * r_hi[:, None], beta * r_lo[:, None])  # [C, K]
-    ex = np.einsum("ck,ca->cka", beta, r_s)
+    ex = beta[:, :, None] * r_s[:, None, :]  # [C, K, A]
     ex -= shift[..., None]
     np.exp(ex, out=ex)  # [C, K, A]
     total = ex.sum(axis=-1)
