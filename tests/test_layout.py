@@ -15,6 +15,8 @@ import ast
 from collections.abc import Iterator
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "irl_bench"
 MAX_MODULE_LINES = 600
 
@@ -163,11 +165,13 @@ def test_cycle_finder_sees_a_cycle(tmp_path: Path) -> None:
     assert "irl_bench.b: irl_bench.c._hidden" in private_imports(modules)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_no_import_cycle() -> None:
     found = cycles(import_graph(module_files()))
     assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_no_private_name_crosses_a_module() -> None:
     found = private_imports(module_files())
     assert not found, "private names imported from another module: " + ", ".join(found)

@@ -75,6 +75,7 @@ def test_reused_likelihoods_give_the_same_chain_on_a_dense_model() -> None:
     _reuse_pair(make_mdp("Garnet-seed0"), "myopic", 20, BIRLConfig(n_samples=600), seed=3)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_reused_likelihoods_give_the_same_chain_on_objectworld() -> None:
     # the sparse walker (1,024 states): the model the reuse is for
     mdp = make_mdp("ObjectWorld[features=continuous]-seed0-v1")

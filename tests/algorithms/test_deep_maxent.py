@@ -85,6 +85,7 @@ def test_linear_network_gives_the_mce_irl_reward(mdp: TabularMDP, demos) -> None
     assert not np.allclose(centred, mdp.reward - mdp.reward.mean(), atol=0.1)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_linear_network_with_adam_approaches_mce_irl(mdp: TabularMDP, demos) -> None:
     adam = DeepMaxEnt(
         DeepMaxEntConfig(hidden=(), weight_decay=0.0, learning_rate=0.02, iterations=400)

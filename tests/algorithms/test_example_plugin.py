@@ -72,6 +72,7 @@ def test_installed_plugin_resolves_through_entry_point_and_fits(run_python, site
     assert report["shape"] == [256] and report["finite"] and report["n_updates"] >= 1
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_list_command_shows_the_plugin(run_python, site: Path) -> None:
     result = run_python(site, "-m", "irl_bench", "list")
     assert result.returncode == 0, result.stderr
@@ -81,6 +82,7 @@ def test_list_command_shows_the_plugin(run_python, site: Path) -> None:
     assert "meirl-em" in rows and "random-theta" in rows
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_plugin_is_unknown_without_the_installation(run_python) -> None:
     if any(
         e.name == PLUGIN_NAME for e in importlib.metadata.entry_points(group="irl_bench.algorithms")
@@ -159,6 +161,7 @@ def test_expert_feature_expectations_average_the_discounted_sums(projection) -> 
 
 
 @pytest.mark.parametrize("layout", [20, 140])
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_recovers_the_policy_of_optimal_experts(projection, layout: int) -> None:
     # Measured (100 trajectories of each of the 4 experts): t falls from 4.7 (layout 20)
     # and 3.1 (140) to 0.008 and 0.014; normalised return of the greedy policy 0.999 on both.

@@ -112,6 +112,7 @@ def test_em_quadrature_is_the_expectation_of_the_paper_estimate(mdp, demos, stat
 
 
 @pytest.mark.parametrize("name", ["meirl-det-opt", "meirl-unif-opt", "meirl-em-opt"])
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_registered_deterministic_and_bounded(name, mdp, demos):
     cls = get(name)
     algo = cls()

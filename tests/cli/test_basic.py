@@ -37,6 +37,7 @@ def listed(text: str, title: str) -> dict[str, str]:
     return {name: description for name, description in rows}
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_list_prints_every_registered_environment(run_cli) -> None:
     result = run_cli("list")
     assert result.returncode == 0, result.stderr
@@ -70,6 +71,7 @@ def test_list_in_process(capsys: pytest.CaptureFixture[str]) -> None:
         (["list", "--no-such-option"], "unrecognized arguments: --no-such-option"),
     ],
 )
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_user_mistakes_exit_2_with_one_line(run_cli, args: list[str], expected: str) -> None:
     result = run_cli(*args)
     assert result.returncode == 2

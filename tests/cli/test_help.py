@@ -17,6 +17,7 @@ def command_lines(text: str) -> set[str]:
     return {line.split()[0] for line in text.splitlines() if line.startswith("    ")}
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_bare_invocation_prints_usage_and_every_command(run_cli) -> None:
     result = run_cli()
     assert result.returncode == 2
@@ -28,6 +29,7 @@ def test_bare_invocation_prints_usage_and_every_command(run_cli) -> None:
     assert "irl-bench COMMAND --help" in result.stderr
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_help_lists_the_commands_without_rst_backticks(run_cli) -> None:
     result = run_cli("--help")
     assert result.returncode == 0, result.stderr

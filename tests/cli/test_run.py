@@ -134,6 +134,7 @@ def test_unusable_results_paths(tmp_path: Path, capsys: pytest.CaptureFixture) -
     assert foreign.read_bytes() == before
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_bad_input_exit_code_of_the_process(run_cli, filled: Path) -> None:
     done = run_cli(
         "run", "--algo", "meirl-emm", "--env", "Grid16-seed140", "--results", str(filled)

@@ -41,6 +41,7 @@ def test_a_seed_that_would_not_read_back_is_refused_at_the_input(
         RunSpec(env="Grid16-seed140", algos=("meirl-det",), seed=seed)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_the_largest_seed_round_trips(run_cli, tmp_path: Path) -> None:
     from irl_bench.results import read_results
 
@@ -78,6 +79,7 @@ def _demos(tmp_path: Path, **change: object) -> Path:
     return path
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_expert_features_without_columns_are_refused_before_any_fit(
     run_cli, tmp_path: Path
 ) -> None:

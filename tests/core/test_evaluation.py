@@ -122,6 +122,7 @@ def test_batched_equals_one_at_a_time(grid140: TabularMDP, rng) -> None:
             assert one[metric][0] == pytest.approx(batch[metric][k], rel=1e-12, abs=1e-12)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_paper_total_agrees_with_monte_carlo(grid140: TabularMDP, rng) -> None:
     reward = rng.standard_normal(9) @ grid140.features.T
     starts = rng.integers(grid140.n_states, size=10)

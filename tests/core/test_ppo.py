@@ -29,6 +29,7 @@ def test_estimated_reward_is_the_arrival_states(grid140: TabularMDP, rng) -> Non
         EstimatedReward(GridWorldEnv(mdp=grid140), np.zeros(3))
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_cross_check_trains_on_one_torch_thread_and_restores_the_setting(
     grid140: TabularMDP, monkeypatch: pytest.MonkeyPatch
 ) -> None:

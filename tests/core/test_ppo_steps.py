@@ -20,6 +20,7 @@ def test_trained_steps_rounds_up_to_whole_rollouts() -> None:
 
 
 @pytest.mark.parametrize(("steps", "expected"), [(64, 64), (65, 96)])
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_train_ppo_trains_what_trained_steps_says(
     grid140: TabularMDP, steps: int, expected: int
 ) -> None:
@@ -27,6 +28,7 @@ def test_train_ppo_trains_what_trained_steps_says(
     assert model.num_timesteps == expected == trained_steps(steps, n_steps=8)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_cross_check_reports_the_steps_it_trained(grid140: TabularMDP) -> None:
     check = cross_check(
         grid140, grid140.reward, algo="x", trial=0, vi_expected_return=0.0, steps=64,

@@ -185,6 +185,7 @@ def test_everything_is_invariant_to_row_order() -> None:
             )
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_mean_interval_covers_at_nominal_rate_with_strata() -> None:
     """Strata far apart: the stratified interval covers the true mean about 95% of the
     time (about 0.94 expected: the percentile interval of 20 runs a stratum is a little
@@ -202,6 +203,7 @@ def test_mean_interval_covers_at_nominal_rate_with_strata() -> None:
     assert 0.90 <= hits / replications <= 0.99
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_iqm_interval_covers_at_nominal_rate() -> None:
     strata = np.zeros(40, dtype=int)
     rng = np.random.default_rng(2108)
@@ -428,6 +430,7 @@ def test_single_run_strata_are_counted_and_add_no_width() -> None:
 
 
 @pytest.mark.parametrize("seed", range(8))
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_the_fast_exact_wilcoxon_with_ties_equals_scipys(seed: int) -> None:
     """Small samples with ties: the enumerated null distribution gives scipy's p-value
     (and statistic) to the last bit of a dyadic fraction."""

@@ -114,6 +114,7 @@ def _run_on(tmp_path: Path, cli: Cli, name: str) -> None:
 
 
 @pytest.mark.parametrize(("name", "gym_id"), FAMILIES, ids=[f[0] for f in FAMILIES])
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_every_family_round_trips_through_minari(
     tmp_path: Path, cli: Cli, name: str, gym_id: str
 ) -> None:

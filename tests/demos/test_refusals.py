@@ -50,6 +50,7 @@ def _one_line(code: int, err: str, message: str) -> None:
 # --------------------------------------------------------------------------- tables
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_beta_that_is_not_a_number_is_one_line(
     tmp_path: Path, cli: Cli, steps: pd.DataFrame
 ) -> None:

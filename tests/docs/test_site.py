@@ -210,6 +210,7 @@ def test_every_python_example_runs(tmp_path: Path) -> None:
 @pytest.mark.skipif(
     importlib.util.find_spec("mkdocs") is None, reason="mkdocs is not installed (the docs extra)"
 )
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_the_site_builds_strictly(tmp_path: Path) -> None:
     site = tmp_path / "site"
     result = subprocess.run(

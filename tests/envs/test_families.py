@@ -280,6 +280,7 @@ def test_demos_of_one_family_are_refused_on_another() -> None:
 # --------------------------------------------------------------------------- scale
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_fit_and_evaluation_on_4096_states_never_build_the_dense_tensor() -> None:
     for env in ("Grid64-seed1", "Garnet[n_states=4096]-seed1"):
         mdp = make_mdp(env)
@@ -420,6 +421,7 @@ def test_cli_refuses_bad_environments_with_exit_2_and_one_line(tmp_path: Path) -
         assert f"irl_bench/{family}-v0" in listed.stdout
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_cli_runs_a_non_grid_family(tmp_path: Path) -> None:
     out = tmp_path / "rows.csv"
     done = _cli(

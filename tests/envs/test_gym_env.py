@@ -157,6 +157,7 @@ def test_start_states_are_uniform() -> None:
 
 @pytest.mark.parametrize(("row", "col"), [(6, 9), (0, 0), (15, 0)])
 @pytest.mark.parametrize("action", range(4))
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_sampled_next_states_match_the_transition_tensor(row: int, col: int, action: int) -> None:
     env = GridWorldEnv(layout_seed=140)
     p = env.mdp.transition[16 * row + col, action]  # P[s, a, :]

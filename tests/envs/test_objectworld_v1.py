@@ -85,6 +85,7 @@ def test_the_tests_are_strict_at_the_thresholds() -> None:
 
 
 @pytest.mark.parametrize("seed", [0, 3])
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_each_action_moves_as_intended_with_0_7_and_as_each_other_with_0_075(seed: int) -> None:
     mdp = make_mdp(f"ObjectWorld-seed{seed}-v1")
     # up, right, down, left, stay; off the grid the agent stays where it is

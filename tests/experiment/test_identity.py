@@ -53,6 +53,7 @@ def _cells(configs: dict[str, Any] | None = None) -> list[Any]:
     return protocol.cells()[:2]
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_committed_rows_resume_with_the_default_configs() -> None:
     cells = _cells()
     expected = {cell.id: expected_keys(cell) for cell in cells}

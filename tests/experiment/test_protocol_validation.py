@@ -208,6 +208,7 @@ def test_load_protocol_names_the_file_key_and_rule(
         assert word in message, (word, message)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_sweep_list_exits_2_in_one_line(
     hostile: tuple[Path, tuple[str, ...]], capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -96,6 +96,7 @@ def test_ray_executor_gives_the_serial_rows(serial_reference, tmp_path):
     pd.testing.assert_frame_equal(comparable(read_results(path)), comparable(expected))
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_rerun_skips_complete_cells(serial_reference, tmp_path):
     path = tmp_path / "runs.csv"
     first_id, second_id = TWO_CELL_IDS
@@ -111,6 +112,7 @@ def test_rerun_skips_complete_cells(serial_reference, tmp_path):
     pd.testing.assert_frame_equal(comparable(frame), comparable(expected))
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_cell_cut_short_mid_write_is_completed_without_duplicates(serial_reference, tmp_path):
     """What a SIGKILL inside append_rows leaves: some whole rows of a cell, then a torn
     line.  The rerun appends exactly the missing rows of that cell."""
@@ -267,6 +269,7 @@ def test_unknown_protocol_and_bad_options_are_usage_errors(tmp_path, capsys):
     assert "--address is only for --executor ray" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_rows_of_a_changed_protocol_are_refused(serial_reference, tmp_path):
     path = tmp_path / "runs.csv"
     rows = serial_reference[serial_reference["run_id"] == SMOKE.cells()[0].id]

@@ -78,6 +78,7 @@ def test_adding_resumes_per_cell_and_algorithm(run_cli, tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_repeated_algo_flags_add_up(run_cli, tmp_path: Path) -> None:
     mine = tmp_path / "mine.csv"
     cell = "smoke/myopic/defaults/seed180"
@@ -97,6 +98,7 @@ def test_repeated_algo_flags_add_up(run_cli, tmp_path: Path) -> None:
     assert set(read_results(mine)["algo"]) == {"mce-irl", "meirl-det"}
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_config_and_variants_of_added_algorithms(run_cli, tmp_path: Path) -> None:
     mine = tmp_path / "mine.csv"
     done = run_cli(

@@ -145,6 +145,7 @@ def test_a_hostile_results_file_is_a_one_line_refusal(sweep_cell, tmp_path, vali
     assert listing(tmp_path) == before  # same bytes, no sidecar log, nothing new
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_regular_file_named_results_in_the_working_directory(sweep_cell, tmp_path):
     # The default results/smoke.csv cannot be created below a regular file.
     (tmp_path / "results").write_bytes(b"not a directory\n")

@@ -56,6 +56,7 @@ def test_a_second_sweep_on_the_same_results_exits_2_and_names_the_holder(
     assert not lock_path(results).exists()  # removed when the sweep ended
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_rows_another_writer_added_meanwhile_are_not_duplicated(tmp_path: Path) -> None:
     results = tmp_path / "runs.csv"
     (cell,) = load_protocol("smoke").cells(CELL)
@@ -97,6 +98,7 @@ def test_the_lock_is_free_after_a_sweep(sweep_cell, tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- no lock file left
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_no_lock_file_is_left_after_a_sweep(tmp_path: Path) -> None:
     results = tmp_path / "runs.csv"
     report = run_sweep(load_protocol("smoke"), results=results, pattern=CELL, progress=False)
@@ -135,6 +137,7 @@ def test_a_lock_file_left_by_a_killed_sweep_is_reused_and_removed(tmp_path: Path
     assert not lock_path(results).exists()
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_the_lock_excludes_while_it_is_removed_and_created_again(tmp_path: Path) -> None:
     """Lockers that each open the sidecar, lock it and remove it when done: one that locked
     a copy its predecessor had just removed must not run beside the one holding the new

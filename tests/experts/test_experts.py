@@ -394,12 +394,14 @@ def test_wrapper_and_generator_agree(grid140: TabularMDP, recorded: dict, policy
     assert two_sample_p(via_env, direct) > P_MIN
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_two_sample_test_has_power(grid140: TabularMDP, recorded: dict) -> None:
     """The agreement test above would catch a different expert process."""
     other = generate_demonstrations(grid140, "boltzmann", n=300, rng=np.random.default_rng(23))
     assert two_sample_p(recorded["myopic"], other) < 1e-6
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_wrapper_records_possible_steps_and_uniform_starts(
     grid140: TabularMDP, recorded: dict
 ) -> None:

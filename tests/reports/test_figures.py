@@ -350,6 +350,7 @@ def test_profile_plot_is_a_png_with_ten_estimators(tmp_path: Path) -> None:
     assert np.unique(image.reshape(-1, image.shape[2]), axis=0).shape[0] > 10
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_fig4_fits_a_page_width_with_many_estimators(captured) -> None:
     """Fig. 4's panels are stacked, each at most FIG4_MAX_WIDTH wide, however many
     estimators it holds (14 here; side by side it was 36 inches)."""

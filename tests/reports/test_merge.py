@@ -76,6 +76,7 @@ def test_identical_copies_that_differ_only_in_provenance_are_merged(tmp_path: Pa
     assert set(merged["fit_seconds"]) == {0.25, 0.5}  # the first file's copy is kept
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_v1_file_and_the_committed_v2_file_hold_the_same_rows() -> None:
     # 12 rows of the first wave's sweep (schema 1: full reward, no data_settings) beside
     # the committed upgrade (schema 2: reward stored as theta): identical duplicates.
@@ -211,6 +212,7 @@ def test_the_help_says_which_copy_is_kept(capsys) -> None:
 # --------------------------------------------------------------------------- order, coverage
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_every_table_is_invariant_to_the_order_of_the_rows(tmp_path: Path, paper_board) -> None:
     header, rows = fixture_rows()
     shuffled = [rows[i] for i in np.random.default_rng(7).permutation(len(rows))]
@@ -238,6 +240,7 @@ def plugin_rows(tmp_path: Path, cells: set[str], name: str = "my-plugin") -> Pat
     return write_csv(tmp_path / "mine.csv", header, mine)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_estimators_are_compared_only_on_the_runs_they_share(tmp_path: Path, paper_board) -> None:
     # The plugin ran on myopic/defaults, layouts 20 and 40 only.
     cells = {f"digiovanni2020/myopic/defaults/seed{s}" for s in (20, 40)}
@@ -274,6 +277,7 @@ def test_estimators_are_compared_only_on_the_runs_they_share(tmp_path: Path, pap
     ).read_bytes()
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_the_reference_estimator(tmp_path: Path, capsys, paper_board) -> None:
     written = write_leaderboard(
         [FIXTURE], tmp_path / "a", plots=False, n_boot=BOOT, reference="meirl-det"
@@ -336,6 +340,7 @@ def test_another_protocol_is_reported_on_its_own_without_a_reproduction(
     assert "## Protocol `smoke`" in readme and "## Protocol `digiovanni2020`" in readme
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_the_default_output_is_not_the_committed_leaderboard(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

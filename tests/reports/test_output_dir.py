@@ -147,6 +147,7 @@ def test_a_binary_default_notes_file_is_refused(board, capsys):
     assert snapshot(board) == before
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_corrupt_sweep_log_is_refused_naming_its_line(board, tmp_path, capsys):
     results = tmp_path / "runs.csv"
     shutil.copy(FIXTURE, results)
@@ -159,6 +160,7 @@ def test_a_corrupt_sweep_log_is_refused_naming_its_line(board, tmp_path, capsys)
     assert snapshot(board) == before
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_torn_final_sweep_log_line_is_ignored(tmp_path):
     results = tmp_path / "runs.csv"
     shutil.copy(FIXTURE, results)
@@ -184,6 +186,7 @@ def test_out_an_existing_file_is_refused(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["board"]
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_out_under_a_regular_file_is_refused(tmp_path, capsys):
     # Creating anything below a regular file fails for root too (ENOTDIR).
     blocker = tmp_path / "file"
@@ -237,6 +240,7 @@ def _fail_writes_into(monkeypatch, directory: Path, after: int) -> list[int]:
 
 @pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="needs /proc/self/fd (Linux)")
 @pytest.mark.parametrize("after", [0, 1, 3])
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_full_disk_leaves_the_old_leaderboard(board, monkeypatch, capsys, after):
     before = snapshot(board)
     calls = _fail_writes_into(monkeypatch, board, after)
@@ -260,6 +264,7 @@ def test_a_full_disk_while_saving_a_figure_leaves_the_old_leaderboard(board, mon
 # --------------------------------------------------------------------------- publishing
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_successful_call_replaces_every_file_and_removes_stale_ones(board, capsys):
     # A figure and the reproduction table of an earlier call that this call does not
     # produce would describe other rows: they go.

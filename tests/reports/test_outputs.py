@@ -53,6 +53,7 @@ def test_a_registered_output_is_written_and_removed_when_stale(tmp_path: Path, e
     assert "rows.txt" not in [p.name for p in again.files]
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_an_output_may_write_only_names_its_pattern_owns(tmp_path: Path) -> None:
     register_output(Output("bad", r"bad\.txt", lambda report: {"other.txt": b"x"}, "wrong"))
     try:
@@ -74,6 +75,7 @@ def test_the_help_lists_every_output(extra, capsys) -> None:
     assert "rows.txt (the number of rows)" in shown
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_every_file_written_is_owned_by_a_registered_output(tmp_path: Path) -> None:
     written = write_leaderboard([FIXTURE], tmp_path, plots=False, n_boot=50)
     assert all(is_generated(p.name) for p in written.files)

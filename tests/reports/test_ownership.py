@@ -91,6 +91,7 @@ def test_an_input_is_recognised_through_a_hard_link_and_a_relative_path(
     assert_one_line_refusal(code, err, "improvement.csv (an input of this call)")
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_notes_file_named_like_an_output_is_an_input(lbd, tmp_path, capsys):
     write_leaderboard([FIXTURE], lbd, plots=False, n_boot=50)
     before = snapshot(lbd)
@@ -128,6 +129,7 @@ def test_a_foreign_manifest_is_refused(lbd, capsys):
     assert snapshot(lbd) == before
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_force_replaces_them(lbd, capsys):
     shutil.copy(FIXTURE, lbd / "reproduction.csv")
     (lbd / "fig2a.png").write_bytes(b"x\n")
@@ -141,6 +143,7 @@ def test_force_replaces_them(lbd, capsys):
     assert len(pd.read_csv(lbd / "summary.csv")) == 15
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_user_files_under_other_names_are_never_touched(lbd, capsys):
     (lbd / "NOTES.md").write_text("notes\n")
     (lbd / "data.csv").write_text("a,b\n1,2\n")

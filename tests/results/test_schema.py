@@ -69,6 +69,7 @@ def test_a_version_1_file_reads_by_name_with_every_current_column() -> None:
     np.testing.assert_array_equal(row_rewards(frame), expected)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_appending_to_a_version_1_file_is_refused_with_the_way_out(tmp_path: Path) -> None:
     old = tmp_path / "old.csv"
     old.write_bytes(V1_SAMPLE.read_bytes())
@@ -235,6 +236,7 @@ def test_a_failed_write_leaves_no_part_of_the_batch(
     assert len(read_results(path)) == 4
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_skip_present_writes_each_key_once(tmp_path: Path) -> None:
     path = tmp_path / "runs.csv"
     rows = v2_rows(3)

@@ -222,6 +222,7 @@ def _kill_writer(path: Path, *args: str, delay: float = 0.0) -> None:
 
 
 @pytest.mark.parametrize("cut", [300, -1], ids=["mid-row", "all-but-newline"])
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_torn_final_line_of_a_killed_writer(tmp_path: Path, rng, cut: int) -> None:
     path = tmp_path / "runs.csv"
     _kill_writer(path, "torn", str(cut))

@@ -95,6 +95,7 @@ BROKEN = [
 @pytest.mark.parametrize(
     ("column", "value", "says"), BROKEN, ids=[f"{c}={v}" for c, v, _ in BROKEN]
 )
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_broken_structured_cell_is_refused_naming_file_line_and_column(
     tmp_path: Path, column: str, value: str, says: str
 ) -> None:
@@ -262,6 +263,7 @@ def _without_file_permissions() -> list[str]:
 
 
 @pytest.mark.parametrize("mode", [0o555, 0o000], ids=["read-only", "unsearchable"])
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_upgrade_into_an_unwritable_folder_is_one_line(tmp_path: Path, mode: int) -> None:
     header, rows = garnet_rows(3)
     base = write(tmp_path / "base.csv", header, rows)

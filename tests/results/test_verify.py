@@ -51,6 +51,7 @@ def sample(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     ]
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_a_sample_of_the_committed_board_verifies(sample: list[Path]) -> None:
     report = verify_results(sample, workers=1)
     assert report.ok, "\n".join(map(str, report.disagreements))
@@ -124,6 +125,7 @@ def test_the_report_is_the_same_for_one_and_two_workers(tmp_path: Path, sample: 
     ]
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_leaderboard_verify_writes_nothing_when_a_row_disagrees(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -47,6 +47,7 @@ def test_published_means_reproduce_protocol_section_4():
     assert [round(wide[c].mean()) for c in columns] == [1732, 1530, 1504, 1335, 1151]
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_reproduction_against_published_by_hand(tmp_path):
     written = write_leaderboard([FIXTURE], tmp_path, plots=False)
     repro = written.reproduction

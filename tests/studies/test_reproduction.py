@@ -46,6 +46,7 @@ def committed() -> pd.DataFrame:
     return read_results(RESULTS)
 
 
+@pytest.mark.slow  # over a second: the default suite stays under 90 s
 def test_the_committed_sweep_is_complete(committed: pd.DataFrame) -> None:
     cells = load_protocol("digiovanni2020").cells()
     assert len(committed) == sum(c.expected_rows for c in cells) == 18000
