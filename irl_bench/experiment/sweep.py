@@ -175,12 +175,34 @@ def rows_present(
         seeds = {int(seed) for seed in group["seed"]}
         if stray or seeds != {int(cell.spec.seed)}:
             raise SweepError(
-                f"{results} holds rows for cell {run_id} that do not match the protocol "
-                f"(seed {sorted(seeds)} vs {cell.spec.seed}, or trials/algorithms changed). "
-                "Use a fresh --results file for a changed protocol."
+                f"{results} holds rows for cell {run_id} that this sweep would not write: "
+                f"{_mismatch(stray, seeds, cell)}."
             )
         present[str(run_id)] = unique
     return present
+
+
+def _mismatch(stray: set[Key], seeds: set[int], cell: Cell) -> str:
+    """What the rows of a cell hold that the cell would not write, and what to do."""
+    others = sorted({algo for _, algo, _ in stray} - set(cell.spec.estimators))
+    if others:
+        names = ", ".join(others)
+        return (
+            f"rows of {names}, which it does not fit; a sweep adds to a file that already "
+            f"holds other algorithms only when it names them too (--algo for each), else "
+            "use a fresh --results file"
+        )
+    if seeds != {int(cell.spec.seed)}:
+        found = ", ".join(map(str, sorted(seeds)))
+        return (
+            f"data seed {found} where the cell draws from {cell.spec.seed}, so the protocol "
+            "changed; use a fresh --results file for a changed protocol"
+        )
+    trials = ", ".join(map(str, sorted({trial for trial, _, _ in stray})))
+    return (
+        f"trials {trials}, where the cell has {cell.spec.trials}; use a fresh --results "
+        "file for a changed protocol"
+    )
 
 
 def validate_protocol(protocol: Protocol) -> None:

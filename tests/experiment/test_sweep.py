@@ -275,5 +275,5 @@ def test_rows_of_a_changed_protocol_are_refused(serial_reference, tmp_path):
     rows = serial_reference[serial_reference["run_id"] == SMOKE.cells()[0].id]
     changed = rows.assign(seed=rows["seed"] + 1)  # as if the seed derivation had changed
     append_rows(path, changed.to_dict("records"))
-    with pytest.raises(SweepError, match="do not match the protocol"):
+    with pytest.raises(SweepError, match="data seed .* where the cell draws from"):
         run_sweep(SMOKE, results=path, executor="serial", progress=False)

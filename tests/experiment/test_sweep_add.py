@@ -190,3 +190,27 @@ def test_with_algorithms_keeps_cells_and_drops_baselines() -> None:
         )
     with pytest.raises(ProtocolError, match="name at least one algorithm"):
         protocol.with_algorithms([])
+
+
+def test_adding_to_a_file_of_other_algorithms_names_them(tmp_path: Path) -> None:
+    from irl_bench.experiment.sweep import SweepError, run_sweep
+
+    smoke = load_protocol("smoke")
+    cell = "smoke/myopic/defaults/seed140"
+    mine = tmp_path / "mine.csv"
+    run_sweep(
+        smoke.with_algorithms(["ml-irl"]), results=mine, executor="serial", pattern=cell,
+        progress=False,
+    )  # fmt: skip
+    before = mine.read_bytes()
+    with pytest.raises(SweepError, match=r"rows of ml-irl, which it does not fit; .*--algo"):
+        run_sweep(
+            smoke.with_algorithms(["mce-irl"]), results=mine, executor="serial", pattern=cell,
+            progress=False,
+        )  # fmt: skip
+    assert mine.read_bytes() == before  # nothing written
+    run_sweep(
+        smoke.with_algorithms(["ml-irl", "mce-irl"]), results=mine, executor="serial",
+        pattern=cell, progress=False,
+    )  # fmt: skip
+    assert set(read_results(mine)["algo"]) == {"ml-irl", "mce-irl"}
