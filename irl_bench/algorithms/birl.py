@@ -37,7 +37,12 @@ import numpy as np
 from irl_bench.algorithms.base import IRLAlgorithm, RewardEstimate
 from irl_bench.algorithms.bounds import MAX_CHAIN, bounded
 from irl_bench.algorithms.ml_irl import action_counts
-from irl_bench.algorithms.policy_walk import GREEDY_TOL, PolicyWalker, successor_features
+from irl_bench.algorithms.policy_walk import (
+    GREEDY_TOL,
+    Candidate,
+    PolicyWalker,
+    successor_features,
+)
 from irl_bench.demos.dataset import Demonstrations
 from irl_bench.mdp import TabularMDP
 from irl_bench.planning import SPARSE_SOLVE_MIN_STATES
@@ -228,8 +233,8 @@ def _numpy_chain(
     d = theta0.size
     theta = theta0
     greedy_start = (mdp.expected_features @ theta).argmax(axis=1).astype(np.int64)
-    candidate, q = walker.optimal(theta, walker.start(greedy_start))
-    current = walker.accept(candidate)
+    start, q = walker.optimal(theta, walker.start(greedy_start))
+    current = walker.accept(start)
     log_post = _log_likelihood_by_action(q.T[:, seen], counts_seen, n_seen, cfg.alpha)
     log_post += _log_prior(theta, cfg)
 
@@ -247,7 +252,7 @@ def _numpy_chain(
         if np.isfinite(prior):
             key = proposal.tobytes()
             likelihood = known.get(key)
-            candidate = None
+            candidate: Candidate | None = None  # evaluated for this proposal
             if likelihood is None:
                 candidate, q_new = walker.optimal(proposal, current)
                 likelihood = _log_likelihood_by_action(

@@ -189,7 +189,7 @@ def _mismatch(stray: set[Key], seeds: set[int], cell: Cell) -> str:
         names = ", ".join(others)
         return (
             f"rows of {names}, which it does not fit; a sweep adds to a file that already "
-            f"holds other algorithms only when it names them too (--algo for each), else "
+            "holds other algorithms only when it names them too (--algo for each), else "
             "use a fresh --results file"
         )
     if seeds != {int(cell.spec.seed)}:
