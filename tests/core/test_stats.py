@@ -429,8 +429,9 @@ def test_single_run_strata_are_counted_and_add_no_width() -> None:
     assert (pooled["mean_high"] - pooled["mean_low"] > 0.05).all()
 
 
-@pytest.mark.parametrize("seed", range(8))
-@pytest.mark.slow  # over a second: the default suite stays under 90 s
+@pytest.mark.parametrize(  # seed 0 in the default run; the default suite stays under 90 s
+    "seed", [0, *(pytest.param(seed, marks=pytest.mark.slow) for seed in range(1, 8))]
+)
 def test_the_fast_exact_wilcoxon_with_ties_equals_scipys(seed: int) -> None:
     """Small samples with ties: the enumerated null distribution gives scipy's p-value
     (and statistic) to the last bit of a dyadic fraction."""
