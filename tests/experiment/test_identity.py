@@ -18,7 +18,7 @@ from irl_bench.results import append_rows, read_results
 from irl_bench.results.identity import config_digest
 
 REPO = Path(__file__).resolve().parents[2]
-#: The objectworld protocol's committed files (birl's rows are a file of their own).
+#: The objectworld protocol's committed files (one since the protocol was refitted whole).
 COMMITTED = sorted((REPO / "leaderboard" / "runs").glob("objectworld*.csv.gz"))
 RUN = ["--env", "Grid16-seed140", "--n", "3", "--horizon", "4", "--trials", "2"]
 

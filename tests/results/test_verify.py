@@ -55,8 +55,8 @@ def sample(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
 def test_a_sample_of_the_committed_board_verifies(sample: list[Path]) -> None:
     report = verify_results(sample, workers=1)
     assert report.ok, "\n".join(map(str, report.disagreements))
-    # every committed file: digiovanni2020's 6, its interactive track's, Garnet's, ObjectWorld's 3
-    assert report.files == len(sample) == 11
+    # every committed file: digiovanni2020's 6, its interactive track's, Garnet's, ObjectWorld's
+    assert report.files == len(sample) == 9
     assert report.compared == 7 * report.rows > 0
 
 
