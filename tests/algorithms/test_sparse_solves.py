@@ -96,9 +96,13 @@ def test_birl_chain_is_the_same_with_the_sparse_walker(
     mdp = make_mdp(env)
     demos = generate_demonstrations(mdp, "boltzmann", 10, rng=np.random.default_rng(5))
     config = BIRLConfig(n_samples=300, burn_in=50)
+    monkeypatch.setattr(BIRL, "compiled", False)  # the NumPy walker, dense then sparse
     dense = BIRL(config).fit(mdp, demos, rng=np.random.default_rng(6))
     monkeypatch.setattr(policy_walk, "SPARSE_SOLVE_MIN_STATES", 1)
     sparse = BIRL(config).fit(mdp, demos, rng=np.random.default_rng(6))
+    assert (
+        not sparse.params["compiled"] and sparse.params["n_inverses"] > dense.params["n_inverses"]
+    )
     assert sparse.params["acceptance_rate"] == dense.params["acceptance_rate"]
     np.testing.assert_allclose(sparse.theta, dense.theta, atol=1e-12)
     np.testing.assert_allclose(sparse.objective, dense.objective, atol=1e-9)
