@@ -40,6 +40,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import scipy.optimize
 
+from irl_bench.algorithms import _meirl_jit
 from irl_bench.algorithms._meirl_math import (
     Layout,
     NonFiniteObjectiveError,
@@ -92,6 +93,8 @@ class Counts:
     """``[C, d]`` ``Phi[s, a]`` of the cell's taken action."""
     cell_onehot: FloatArray
     """``[m, C]`` 1.0 where the cell belongs to the expert (sums over cells per expert)."""
+    pairs: tuple[IntArray, IntArray]
+    """Expert and state of each (expert, state) pair with steps (``np.nonzero(visits)``)."""
 
 
 def counts(mdp: TabularMDP, demos: Demonstrations) -> Counts:
@@ -110,7 +113,8 @@ def counts(mdp: TabularMDP, demos: Demonstrations) -> Counts:
     cell_expert, rest = np.divmod(cells, n_states * n_actions)
     cell_state, cell_action = np.divmod(rest, n_actions)
     phi = np.asarray(mdp.expected_features, dtype=np.float64)
-    eta = np.asarray(demos.expert_features, dtype=np.float64)
+    eta = np.array(demos.expert_features, dtype=np.float64)  # writable: one compiled signature
+    pairs = np.ascontiguousarray(np.argwhere(action_counts.sum(axis=2)).T, dtype=np.int64)
     return Counts(
         phi=phi,
         eta=eta,
@@ -128,6 +132,7 @@ def counts(mdp: TabularMDP, demos: Demonstrations) -> Counts:
         cell_eta=np.ascontiguousarray(eta[cell_state]),
         cell_phi_taken=np.ascontiguousarray(phi[cell_state, cell_action]),
         cell_onehot=(cell_expert == np.arange(m)[:, None]).astype(np.float64),
+        pairs=(pairs[0], pairs[1]),
     )
 
 
@@ -413,6 +418,9 @@ class _MEIRLOpt(IRLAlgorithm[_ConfigT]):
     """The driver the three variants share."""
 
     single_blas_thread: ClassVar[bool] = True
+    compiled: ClassVar[bool] = True
+    """Evaluate the objective by the compiled pass of :mod:`._meirl_jit` (False: by the
+    NumPy statement it is tested against, section 12.5 of docs/protocol.md)."""
 
     def layout(self, m: int, p: int, d: int) -> Layout:
         raise NotImplementedError
@@ -497,6 +505,8 @@ class MEIRLDetOpt(_MEIRLOpt[MEIRLDetOptConfig]):
         return {"theta": theta, "alpha": rng.uniform(0.0, 1.0, size=(m, p))}
 
     def objective(self, stats: Counts) -> Objective:
+        if self.compiled:
+            return lambda params: _meirl_jit.det_objective(stats, params)
         return lambda params: det_objective(stats, params)
 
 
@@ -517,6 +527,8 @@ class MEIRLUnifOpt(_MEIRLOpt[MEIRLUnifOptConfig]):
         return {"theta": theta, "beta": rng.uniform(0.0, 1.0, size=m)}
 
     def objective(self, stats: Counts) -> Objective:
+        if self.compiled:
+            return lambda params: _meirl_jit.unif_objective(stats, params)
         return lambda params: unif_objective(stats, params)
 
 
@@ -541,6 +553,8 @@ class MEIRLEMOpt(_MEIRLOpt[MEIRLEMOptConfig]):
 
     def objective(self, stats: Counts) -> Objective:
         nodes = quadrature(self.config.n_nodes)
+        if self.compiled:
+            return lambda params: _meirl_jit.em_objective(stats, params, nodes)
         return lambda params: em_objective(stats, params, nodes)
 
     def extra_starts(

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from irl_bench.algorithms import _meirl_jit as jit
 from irl_bench.algorithms import _meirl_math as mm
 from irl_bench.algorithms import get
 from irl_bench.algorithms import meirl_opt as mo
@@ -176,3 +177,73 @@ def test_em_warm_start_and_settings(mdp, demos):
     one = mo.MEIRLEMOpt(dataclasses.replace(cfg, n_starts=1, max_iter=20))
     est = one.fit(mdp, demos, rng=np.random.default_rng(1))
     assert len(est.params["start_objectives"]) == 2  # one random start and the warm start
+
+
+COMPILED = {
+    "det": (mo.det_objective, jit.det_objective),
+    "unif": (mo.unif_objective, jit.unif_objective),
+    "em": (
+        lambda s, q: mo.em_objective(s, q, mo.quadrature(6)),
+        lambda s, q: jit.em_objective(s, q, mo.quadrature(6)),
+    ),
+}
+
+
+@pytest.mark.parametrize("env", ["Grid16-seed140", "Garnet-seed0", "ObjectWorld-seed0"])
+@pytest.mark.parametrize("kind", sorted(COMPILED))
+def test_compiled_objective_equals_the_numpy_statement(kind, env):
+    """The compiled pass (``_meirl_jit``) sums in another order: equal to 1e-12 relative."""
+    model = make_mdp(env)
+    data = generate_demonstrations(model, "boltzmann", 10, rng=np.random.default_rng(4))
+    counted = mo.counts(model, data)
+    m, p, d = data.n_experts, counted.eta.shape[1], counted.phi.shape[2]
+    reference, compiled = COMPILED[kind]
+    rng = np.random.default_rng(8)
+    for scale in (0.1, 1.0, 30.0):  # up to betas far beyond exp's range without the shift
+        point = {
+            "theta": scale * rng.standard_normal(d),
+            "alpha": scale * rng.uniform(0.0, 1.0, (m, p)),
+            "beta": scale * rng.uniform(0.0, 2.0, m),
+            "sigma2": rng.uniform(0.05, 1.0, m),
+            "phi": np.stack([rng.standard_normal(m), rng.uniform(0.05, 1.0, m)], axis=1),
+        }
+        want, want_grads = reference(counted, point)
+        got, got_grads = compiled(counted, point)
+        assert np.isfinite(got)
+        assert got == pytest.approx(want, rel=1e-12)
+        assert got_grads.keys() == want_grads.keys()
+        for name, grad in want_grads.items():
+            atol = 1e-12 * np.abs(grad).max()
+            np.testing.assert_allclose(got_grads[name], grad, rtol=0, atol=atol)
+
+
+@pytest.mark.parametrize("name", ["meirl-det-opt", "meirl-unif-opt"])
+def test_compiled_fit_matches_the_numpy_fit(name, mdp, demos, monkeypatch):
+    """Det and Unif converge (``gtol``): the same optimum by either evaluation."""
+    algo = get(name)()
+    compiled = algo.fit(mdp, demos, rng=np.random.default_rng(6))
+    monkeypatch.setattr(mo._MEIRLOpt, "compiled", False)
+    reference = algo.fit(mdp, demos, rng=np.random.default_rng(6))
+    assert compiled.params["best_objective"] == pytest.approx(
+        reference.params["best_objective"], rel=1e-12
+    )
+    np.testing.assert_allclose(
+        compiled.theta, reference.theta, rtol=0, atol=1e-7 * np.abs(reference.theta).max()
+    )
+
+
+def test_compiled_em_fit_follows_the_numpy_fit(mdp, demos, monkeypatch):
+    """The ELBO has no maximiser (section 12): both runs climb for ``max_iter`` steps along
+    its unbounded direction, where rounding differences grow; they end at the same ELBO to
+    1e-6 and the same direction of ``theta``."""
+    algo = get("meirl-em-opt")()
+    compiled = algo.fit(mdp, demos, rng=np.random.default_rng(6))
+    monkeypatch.setattr(mo._MEIRLOpt, "compiled", False)
+    reference = algo.fit(mdp, demos, rng=np.random.default_rng(6))
+    assert compiled.params["n_iter"] == reference.params["n_iter"]
+    assert compiled.params["best_objective"] == pytest.approx(
+        reference.params["best_objective"], rel=1e-6
+    )
+    cosine = compiled.theta @ reference.theta
+    cosine /= np.linalg.norm(compiled.theta) * np.linalg.norm(reference.theta)
+    assert cosine > 1 - 1e-4
