@@ -6,7 +6,10 @@ estimate = wall time / J); the -opt variants fit one trial at a time (``fit_tria
 over ``fit``).  Medians over ``--repeats`` calls, wall and CPU milliseconds (CPU time shows
 what the wall time would be on an idle machine); the budget is 10x the paper-exact time.
 
-    python benchmarks/bench_meirl_opt.py [--repeats 3] [--trials 20]
+    python benchmarks/bench_meirl_opt.py [--repeats 3] [--trials 20] [--numpy]
+
+``--numpy`` evaluates the -opt objectives by their NumPy statements instead of the compiled
+passes (``_MEIRLOpt.compiled = False``): what the compiled passes gain.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import time
 import numpy as np
 
 from irl_bench.algorithms.meirl import MEIRLEM, MEIRLDet, MEIRLUnif
+from irl_bench.algorithms import meirl_opt
 from irl_bench.algorithms.meirl_opt import MEIRLDetOpt, MEIRLEMOpt, MEIRLUnifOpt
 from irl_bench.envs import make_mdp
 from irl_bench.experts.sampling import generate_demonstrations
@@ -45,7 +49,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--trials", type=int, default=20, help="J of the paper-exact calls")
     parser.add_argument("--opt-trials", type=int, default=5, help="fits per -opt call")
+    parser.add_argument("--numpy", action="store_true", help="the NumPy objectives")
     args = parser.parse_args()
+    meirl_opt._MEIRLOpt.compiled = not args.numpy
     mdp = make_mdp("Grid16-seed140")
     for mu0 in (0.0, -1.0):
         demos = generate_demonstrations(mdp, "myopic", 100, mu0=mu0, rng=np.random.default_rng(140))
@@ -68,6 +74,7 @@ def main() -> None:
                         "opt_ms_per_estimate": round(opt_ms, 2),
                         "opt_cpu_ms": round(statistics.median(c for _, c in o), 2),
                         "ratio": round(opt_ms / paper_ms, 1),
+                        "opt_objectives": "numpy" if args.numpy else "compiled",
                         "within_10x": opt_ms <= 10 * paper_ms,
                         "load_average_1min": round(os.getloadavg()[0], 2),
                     }

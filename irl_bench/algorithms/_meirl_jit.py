@@ -86,13 +86,15 @@ def _loglik_finish(r, ex, top, beta, pair_expert, pair_state, phi_t, actions_t, 
         total = 0.0
         for a in range(n_actions):
             total += ex[j, a]
+        inv_total = 1.0 / total
         r_taken = 0.0
         r_bar = 0.0
         for a in range(n_actions):
-            prob = ex[j, a] / total
-            r_taken += actions_t[a, i, s] * r[a, s]
+            prob = ex[j, a] * inv_total
+            c = actions_t[a, i, s]
+            r_taken += c * r[a, s]
             r_bar += prob * r[a, s]
-            weighted[a, s] += b * (actions_t[a, i, s] - n * prob)
+            weighted[a, s] += b * (c - n * prob)
         value += b * r_taken - n * (top[j] + math.log(total))
         d_beta[i, s] = r_taken - n * r_bar
     d_theta = np.zeros(d)

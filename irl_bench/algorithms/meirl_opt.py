@@ -297,11 +297,12 @@ def maximise(
     x0 = np.maximum(x0, lower)
     history: list[float] = []
 
-    def fun(x: FloatArray) -> tuple[float, FloatArray]:
-        views = layout.views(x[None])
-        value, grads = objective({k: v[0] for k, v in views.items()})
-        grad = layout.pack(grads)[0]
-        if not (math.isfinite(value) and np.all(np.isfinite(grad))):
+    spans = [(b.name, layout.slices()[b.name], b.shape) for b in layout.blocks]
+
+    def fun(x: FloatArray) -> tuple[float, FloatArray]:  # layout.views and .pack of one row
+        value, grads = objective({name: x[span].reshape(shape) for name, span, shape in spans})
+        grad = np.concatenate([np.ravel(grads[name]) for name, _, _ in spans])
+        if not (math.isfinite(value) and np.isfinite(grad).all()):
             raise NonFiniteObjectiveError(
                 "the objective or its gradient is not finite: rescale the features"
             )
