@@ -22,8 +22,8 @@ import time
 
 import numpy as np
 
-from irl_bench.algorithms.meirl import MEIRLEM, MEIRLDet, MEIRLUnif
 from irl_bench.algorithms import meirl_opt
+from irl_bench.algorithms.meirl import MEIRLEM, MEIRLDet, MEIRLUnif
 from irl_bench.algorithms.meirl_opt import MEIRLDetOpt, MEIRLEMOpt, MEIRLUnifOpt
 from irl_bench.envs import make_mdp
 from irl_bench.experts.sampling import generate_demonstrations

@@ -18,10 +18,9 @@ Same models as :mod:`irl_bench.algorithms.meirl` (section 3), another way of fit
   ``n_starts`` starting points drawn from the fit's ``rng``; the start of highest final
   objective is kept.  MEIRL-EM adds one start warm from a MEIRL-Det-opt fit.
 
-Random draws of a fit, in this order: the ``n_starts`` starting points, each ``theta ~
-N(0, I_d)`` then the algorithm's blocks (Det: ``alpha ~ U(0, 1)`` ``[m, p]``; Unif: ``beta ~
-U(0, 1)`` ``[m]``; EM: ``alpha ~ U(0, 1)``, ``sigma^2 ~ U(0.01, 1)``, ``phi_1 ~ N(0, 1)``,
-``phi_2 ~ U(0.01, 1)``); then (EM with ``warm_start``) the draws of the MEIRL-Det-opt fit.
+Random draws of a fit: the ``n_starts`` starting points (:meth:`draw_start`, section 12.4),
+then (EM with ``warm_start``) the draws of the MEIRL-Det-opt fit.  The objectives below are
+the NumPy statements; fits evaluate them by the compiled passes of :mod:`._meirl_jit`.
 
 Convergence: L-BFGS-B stops when the largest entry of the projected gradient of the
 objective **per step** (the log-likelihood divided by ``m N T``) is at most ``gtol``, or
@@ -40,7 +39,6 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import scipy.optimize
 
-from irl_bench.algorithms import _meirl_jit
 from irl_bench.algorithms._meirl_math import (
     Layout,
     NonFiniteObjectiveError,
@@ -420,8 +418,13 @@ class _MEIRLOpt(IRLAlgorithm[_ConfigT]):
 
     single_blas_thread: ClassVar[bool] = True
     compiled: ClassVar[bool] = True
-    """Evaluate the objective by the compiled pass of :mod:`._meirl_jit` (False: by the
-    NumPy statement it is tested against, section 12.5 of docs/protocol.md)."""
+    """Evaluate the objective by :mod:`._meirl_jit` (False: by its NumPy statement)."""
+
+    @staticmethod
+    def jit() -> Any:  # Numba is imported on the first fit: `irl-bench list` stays fast
+        from irl_bench.algorithms import _meirl_jit
+
+        return _meirl_jit
 
     def layout(self, m: int, p: int, d: int) -> Layout:
         raise NotImplementedError
@@ -506,9 +509,8 @@ class MEIRLDetOpt(_MEIRLOpt[MEIRLDetOptConfig]):
         return {"theta": theta, "alpha": rng.uniform(0.0, 1.0, size=(m, p))}
 
     def objective(self, stats: Counts) -> Objective:
-        if self.compiled:
-            return lambda params: _meirl_jit.det_objective(stats, params)
-        return lambda params: det_objective(stats, params)
+        fun = self.jit().det_objective if self.compiled else det_objective
+        return lambda params: fun(stats, params)
 
 
 class MEIRLUnifOpt(_MEIRLOpt[MEIRLUnifOptConfig]):
@@ -528,9 +530,8 @@ class MEIRLUnifOpt(_MEIRLOpt[MEIRLUnifOptConfig]):
         return {"theta": theta, "beta": rng.uniform(0.0, 1.0, size=m)}
 
     def objective(self, stats: Counts) -> Objective:
-        if self.compiled:
-            return lambda params: _meirl_jit.unif_objective(stats, params)
-        return lambda params: unif_objective(stats, params)
+        fun = self.jit().unif_objective if self.compiled else unif_objective
+        return lambda params: fun(stats, params)
 
 
 class MEIRLEMOpt(_MEIRLOpt[MEIRLEMOptConfig]):
@@ -554,9 +555,8 @@ class MEIRLEMOpt(_MEIRLOpt[MEIRLEMOptConfig]):
 
     def objective(self, stats: Counts) -> Objective:
         nodes = quadrature(self.config.n_nodes)
-        if self.compiled:
-            return lambda params: _meirl_jit.em_objective(stats, params, nodes)
-        return lambda params: em_objective(stats, params, nodes)
+        fun = self.jit().em_objective if self.compiled else em_objective
+        return lambda params: fun(stats, params, nodes)
 
     def extra_starts(
         self, mdp: TabularMDP, demos: Demonstrations, rng: np.random.Generator
