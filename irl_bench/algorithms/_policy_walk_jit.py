@@ -17,12 +17,14 @@ gives the same chain as the NumPy walker: the two differ in rounding (about 1e-1
 ``theta`` on several layouts and data kinds.
 
 ``M`` is kept transposed, as the NumPy walker keeps it, so that every column of ``M`` a
-Woodbury step reads is a contiguous row.  Nothing here calls BLAS or LAPACK or assigns to
-array slices (a BLAS product for the folding was tried: its thread pool's overhead made
-the chain slower, 0.29 against 0.27 s CPU): in Numba 0.68 ``np.linalg.solve``
-and 2-D slice assignment each cost several seconds of compilation, so small systems are
-solved by :func:`_solve` and inverses formed by :func:`_invert`.  Compiling everything
-took 20 s of CPU once per machine (measured at load 2.7); later processes load it from the
+Woodbury step reads is a contiguous row.  The fresh inverse of :func:`_fresh` is LAPACK's
+(``np.linalg.inv``, on the one BLAS thread the fit allows): a hand-written Gauss-Jordan
+elimination took 13 ms for Grid16's 256 states against 6 ms, and a fit on myopic data makes
+20 to 30 of them.  Nothing else calls BLAS or LAPACK or assigns to array slices (a BLAS
+product for the folding was tried: its thread pool's overhead made the chain slower, 0.29
+against 0.27 s CPU): in Numba 0.68 ``np.linalg.solve`` and 2-D slice assignment each cost
+several seconds of compilation, so small systems are solved by :func:`_solve`.  Compiling
+everything took 11 to 20 s of CPU once per machine; later processes load it from the
 cache.
 
 The random draws are made beforehand by the caller, in the order the NumPy chain makes
@@ -103,31 +105,6 @@ def _solve(a, rhs):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _invert(a, right):  # type: ignore[no-untyped-def]
-    """``right = a^{-1}`` (``a`` is overwritten) by Gauss-Jordan elimination with partial
-    pivoting, skipping zero multipliers (``I - gamma P_pi`` is sparse: on a grid the work
-    stays near the band)."""
-    n = a.shape[0]
-    left = a
-    for row in range(n):
-        for c in range(n):
-            right[row, c] = 1.0 if row == c else 0.0
-    for col in range(n):
-        _pivot(left, right, col)
-        scale = 1.0 / left[col, col]
-        for c in range(n):
-            left[col, c] *= scale
-            right[col, c] *= scale
-        for row in range(n):
-            factor = left[row, col]
-            if row != col and factor != 0.0:
-                for c in range(col, n):
-                    left[row, c] -= factor * left[col, c]
-                for c in range(n):
-                    right[row, c] -= factor * right[col, c]
-
-
-@numba.njit(cache=True)
 def _fresh(policy, probs, succ, arrivals, gamma, mt, b, f, t, psi):  # type: ignore[no-untyped-def]
     """Evaluate ``policy`` from scratch into ``mt = M^T, b, f, t`` (in place)."""
     n_states, _, n_succ = probs.shape
@@ -139,7 +116,10 @@ def _fresh(policy, probs, succ, arrivals, gamma, mt, b, f, t, psi):  # type: ign
             system_t[succ[s, j], s] -= gamma * probs[s, a, j]
         for c in range(d):
             b[s, c] = arrivals[s, a, c]
-    _invert(system_t, mt)
+    inverse = np.linalg.inv(system_t)
+    for r in range(n_states):
+        for c in range(n_states):
+            mt[r, c] = inverse[r, c]
     for s in range(n_states):
         for c in range(d):
             f[s, c] = 0.0

@@ -91,14 +91,11 @@ def test_sparse_models_keep_the_numpy_walker() -> None:
     assert estimate.params["compiled"] is False
 
 
-def test_invert_and_solve_match_lapack() -> None:
+def test_solve_matches_lapack() -> None:
     rng = np.random.default_rng(0)
     a = rng.normal(size=(7, 7)) + 3 * np.eye(7)
     a[[0, 3]] = a[[3, 0]]  # needs pivoting
     a[0, 0] = 0.0
-    out = np.empty_like(a)
-    jit._invert(a.copy(), out)
-    np.testing.assert_allclose(out, np.linalg.inv(a), rtol=0, atol=1e-12)
     rhs = rng.normal(size=(7, 3))
     np.testing.assert_allclose(jit._solve(a, rhs), np.linalg.solve(a, rhs), atol=1e-12)
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
