@@ -18,14 +18,14 @@ gives the same chain as the NumPy walker: the two differ in rounding (about 1e-1
 
 ``M`` is kept transposed, as the NumPy walker keeps it, so that every column of ``M`` a
 Woodbury step reads is a contiguous row.  The fresh inverse of :func:`_fresh` is LAPACK's
-(``np.linalg.inv``, on the one BLAS thread the fit allows): a hand-written Gauss-Jordan
-elimination took 13 ms for Grid16's 256 states against 6 ms, and a fit on myopic data makes
-20 to 30 of them.  Nothing else calls BLAS or LAPACK or assigns to array slices (a BLAS
-product for the folding was tried: its thread pool's overhead made the chain slower, 0.29
-against 0.27 s CPU): in Numba 0.68 ``np.linalg.solve`` and 2-D slice assignment each cost
-several seconds of compilation, so small systems are solved by :func:`_solve`.  Compiling
-everything took 11 to 20 s of CPU once per machine; later processes load it from the
-cache.
+(``np.linalg.inv``, on the one BLAS thread the fit allows): the hand-written Gauss-Jordan
+elimination it replaced took 13 ms against 6 ms on a 256-state system of five successors
+a state (load 1.3), and a fit on myopic data makes 20 to 30 of them.  Nothing else calls
+BLAS or LAPACK or assigns to array slices (a BLAS product for the folding was tried: its
+thread pool's overhead made the chain slower, 0.29 against 0.27 s CPU): in Numba 0.68
+``np.linalg.solve`` and 2-D slice assignment each cost several seconds of compilation, so
+small systems are solved by :func:`_solve`.  Compiling everything took 11 to 20 s of CPU
+once per machine; later processes load it from the cache.
 
 The random draws are made beforehand by the caller, in the order the NumPy chain makes
 them, so both read the same stream.
