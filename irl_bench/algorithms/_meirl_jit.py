@@ -52,6 +52,21 @@ def _rewards(phi_t, theta):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _through_phi(weights, phi_t):  # type: ignore[no-untyped-def]
+    """``sum_{a, s} weights[a, s] Phi[s, a]`` ``[d]``: a gradient in ``R[a, s]`` taken to
+    ``theta`` (the zero entries skipped)."""
+    n_actions, n_states, d = phi_t.shape
+    out = np.zeros(d)
+    for a in range(n_actions):
+        for s in range(n_states):
+            w = weights[a, s]
+            if w != 0.0:
+                for k in range(d):
+                    out[k] += w * phi_t[a, s, k]
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _loglik_exponents(phi_t, theta, beta, pair_expert, pair_state):  # type: ignore[no-untyped-def]
     """``R[a, s]``, and per (expert, state) pair with steps ``x[j, a] = beta R(s, a) - top_j``
     (``top_j`` the largest of them)."""
@@ -75,7 +90,7 @@ def _loglik_exponents(phi_t, theta, beta, pair_expert, pair_state):  # type: ign
 @numba.njit(cache=True, error_model="numpy")
 def _loglik_finish(r, ex, top, beta, pair_expert, pair_state, phi_t, actions_t, visits):  # type: ignore[no-untyped-def]
     """The value and gradients from ``ex = exp(x)``."""
-    n_actions, n_states, d = phi_t.shape
+    n_actions, n_states, _ = phi_t.shape
     m = beta.shape[0]
     weighted = np.zeros((n_actions, n_states))  # sum_i beta (c - n p)
     d_beta = np.zeros((m, n_states))
@@ -97,14 +112,7 @@ def _loglik_finish(r, ex, top, beta, pair_expert, pair_state, phi_t, actions_t, 
             weighted[a, s] += b * (c - n * prob)
         value += b * r_taken - n * (top[j] + math.log(total))
         d_beta[i, s] = r_taken - n * r_bar
-    d_theta = np.zeros(d)
-    for a in range(n_actions):
-        for s in range(n_states):
-            w = weighted[a, s]
-            if w != 0.0:
-                for k in range(d):
-                    d_theta[k] += w * phi_t[a, s, k]
-    return value, d_theta, d_beta
+    return value, _through_phi(weighted, phi_t), d_beta
 
 
 def loglik(
@@ -197,7 +205,7 @@ def _elbo_finish(  # type: ignore[no-untyped-def]
     cell_expert, cell_state, cell_action, cell_count, z, w, m,
 ):  # fmt: skip
     """The value and gradient blocks from ``ex = exp(x)``, its sums and their logs."""
-    n_actions, n_states, d = phi_t.shape
+    n_actions, n_states, _ = phi_t.shape
     p = eta.shape[1]
     n_nodes = z.shape[0]
     gather = np.zeros((n_actions, n_states))  # d/dR[a, s], multiplied by Phi at the end
@@ -247,14 +255,7 @@ def _elbo_finish(  # type: ignore[no-untyped-def]
         d_sigma2[e] += n * d_s2
         # theta through R(s, a_t), explicitly and in the offset
         gather[cell_action[c], s] += n * (mean_c + s2 * d_offset)
-    d_theta = np.zeros(d)
-    for a in range(n_actions):
-        for s in range(n_states):
-            gw = gather[a, s]
-            if gw != 0.0:
-                for k in range(d):
-                    d_theta[k] += gw * phi_t[a, s, k]
-    return value, d_theta, d_alpha, d_sigma2, d_phi
+    return value, _through_phi(gather, phi_t), d_alpha, d_sigma2, d_phi
 
 
 def elbo(
